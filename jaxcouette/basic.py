@@ -1,0 +1,137 @@
+r"""Gaussian averages :math:`A, \Phi_2, \Psi_2, \Psi_4` and the kernel :math:`\sigma(w)`.
+
+For a standard normal :math:`\xi` and :math:`\psi > 0`, :math:`\theta = (2\psi)^{-1/2}`:
+
+.. math::
+
+    A(\psi)   = \langle 1/(1+\psi\xi^2)\rangle = \sqrt\pi\,\theta\,\mathrm{erfcx}(\theta), \qquad
+    \Phi_2    = \langle \xi^2/(1+\psi\xi^2)\rangle = (1-A)/\psi,
+
+    \Psi_2 = -A' = \langle \xi^2/(1+\psi\xi^2)^2\rangle = (A-\Phi_2)/(2\psi), \qquad
+    \Psi_4 = -\Phi_2' = \langle \xi^4/(1+\psi\xi^2)^2\rangle = (\Phi_2-\Psi_2)/\psi .
+
+For :math:`\psi < 0` the principal-value continuation is used,
+:math:`A = 2\tilde\theta D(\tilde\theta)`, :math:`\tilde\theta = (-2\psi)^{-1/2}` (:math:`D` = Dawson),
+with the same identities. With :math:`t = 1/(2\psi)` (:math:`= \theta^2` or :math:`-\tilde\theta^2`):
+
+.. math::
+
+    \Phi_2 = 2t(1-A),\quad \Psi_2 = t[(1+2t)A - 2t],\quad \Psi_4 = 4t^2(1+t) - 2t^2(3+2t)A .
+
+Numerics (THEORY §8.1, §8.3): for :math:`|\psi| < \psi_s = 0.01` a 40-term Horner evaluation of
+the asymptotic series (the same for both signs); otherwise the closed forms, which then only
+ever see :math:`\theta \le 7.07` — so the cancellation of :math:`\sqrt\pi\theta\,\mathrm{erfcx}(\theta)-1`
+at large :math:`\theta` and the zero band of ``jax.scipy.special.erfcx`` near 26.6 are never
+reached. Each branch receives a safe argument (the "double-where" trick), so neither values nor
+derivatives of any order pick up NaN from the branch that is not selected. Measured errors
+(vs 60-digit mpmath): A ≤ 2e-16, Φ₂ ≤ 1e-14, Ψ₂ ≤ 6e-13, Ψ₄ ≤ 2.3e-11 (worst just above the switch).
+"""
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jax.scipy.special import dawsn, erfcx
+
+__all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "PSI_SWITCH"]
+
+PSI_SWITCH = 0.01
+N_SERIES = 40
+_SQRT_PI = math.sqrt(math.pi)
+
+
+def _dfact(n: int) -> float:
+    """Double factorial n!! with (-1)!! = 1."""
+    out = 1.0
+    while n > 1:
+        out *= n
+        n -= 2
+    return out
+
+
+# Coefficients of the asymptotic series in (-psi)^k, highest order first (for Horner).
+_SERIES = {
+    "A": np.array([_dfact(2 * k - 1) for k in range(N_SERIES)])[::-1].copy(),
+    "Phi2": np.array([_dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
+    "Psi2": np.array([(k + 1) * _dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
+    "Psi4": np.array([(k + 1) * _dfact(2 * k + 3) for k in range(N_SERIES)])[::-1].copy(),
+}
+
+
+def _horner(coeffs, x):
+    """Horner evaluation as a fixed-length loop (small programs: fast compiles, any-order AD)."""
+    c = jnp.asarray(coeffs)
+    return lax.fori_loop(1, len(coeffs), lambda i, acc: acc * x + c[i], jnp.full_like(x, coeffs[0]))
+
+
+def gaussian_averages(psi, which=("A",)):
+    """Evaluate the requested averages among ``"A", "Phi2", "Psi2", "Psi4"`` at ``psi`` (any real).
+
+    Returns a tuple in the order of ``which``. Exact at ``psi = 0`` (1, 1, 1, 3).
+    """
+    psi = jnp.asarray(psi)
+    small = jnp.abs(psi) < PSI_SWITCH
+    psi_ser = jnp.where(small, psi, 0.0)
+    psi_cf = jnp.where(small, 1.0, psi)
+    pos = psi_cf > 0
+    theta_p = jnp.where(pos, 1.0 / jnp.sqrt(jnp.where(pos, 2.0 * psi_cf, 1.0)), 1.0)
+    theta_n = jnp.where(pos, 1.0, 1.0 / jnp.sqrt(jnp.where(pos, 1.0, -2.0 * psi_cf)))
+    A_cf = jnp.where(pos, _SQRT_PI * theta_p * erfcx(theta_p), 2.0 * theta_n * dawsn(theta_n))
+    t = 0.5 / psi_cf
+    closed = {}
+
+    def cf(name):
+        if name not in closed:
+            if name == "A":
+                closed[name] = A_cf
+            elif name == "Phi2":
+                closed[name] = 2.0 * t * (1.0 - A_cf)
+            elif name == "Psi2":
+                closed[name] = t * ((1.0 + 2.0 * t) * A_cf - 2.0 * t)
+            elif name == "Psi4":
+                closed[name] = 4.0 * t**2 * (1.0 + t) - 2.0 * t**2 * (3.0 + 2.0 * t) * A_cf
+            else:
+                raise ValueError(f"unknown Gaussian average {name!r}")
+        return closed[name]
+
+    x = -psi_ser
+    return tuple(jnp.where(small, _horner(_SERIES[n], x), cf(n)) for n in which)
+
+
+def A_fn(psi):
+    r""":math:`A(\psi) = \langle 1/(1+\psi\xi^2)\rangle` (principal value for :math:`\psi<0`)."""
+    return gaussian_averages(psi, ("A",))[0]
+
+
+def Phi2_fn(psi):
+    r""":math:`\Phi_2(\psi) = \langle \xi^2/(1+\psi\xi^2)\rangle = (1-A)/\psi`."""
+    return gaussian_averages(psi, ("Phi2",))[0]
+
+
+def Psi2_fn(psi):
+    r""":math:`\Psi_2(\psi) = -A'(\psi)`."""
+    return gaussian_averages(psi, ("Psi2",))[0]
+
+
+def Psi4_fn(psi):
+    r""":math:`\Psi_4(\psi) = -\Phi_2'(\psi)`."""
+    return gaussian_averages(psi, ("Psi4",))[0]
+
+
+_E_SWITCH = 1e-4
+
+
+def sigma_kernel(w, z):
+    r"""Kernel :math:`\sigma(w) = (2/z)(1 - e^{-zw/2}) = w\,E(zw/2)`, :math:`E(x) = -\mathrm{expm1}(-x)/x`.
+
+    Exact (and smooth in ``z`` to every order) at ``z = 0`` where :math:`\sigma = w`; valid for
+    negative ``z`` too (the impurity's mapped drag can be negative), where :math:`\sigma` grows.
+    """
+    x = 0.5 * z * w
+    small = jnp.abs(x) < _E_SWITCH
+    xs = jnp.where(small, 1.0, x)
+    xt = jnp.where(small, x, 0.0)
+    E = jnp.where(small, 1.0 - xt / 2.0 + xt**2 / 6.0 - xt**3 / 24.0, -jnp.expm1(-xs) / xs)
+    return w * E

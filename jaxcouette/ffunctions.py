@@ -1,0 +1,171 @@
+r"""Characteristic functions :math:`F_{0,m}`, :math:`F_{1,m}` and the heat-flux integrals.
+
+.. math::
+
+    F_{0,m}(y,z) = \int_0^\infty dw\, e^{-(1+z)w} w^m \,[A(y\sigma(w)^2) - 1], \qquad
+    F_{1,m}(y,z) = \int_0^\infty dw\, e^{-(1+z)w} w^m \,[\Phi_2(y\sigma(w)^2) - 1]
+                 = (1 + 2y\partial_y) F_{0,m},
+
+with :math:`\sigma(w) = (2/z)(1-e^{-zw/2})`. For :math:`y \ge 0`,
+:math:`A(y\sigma^2) = \sqrt\pi\theta e^{\theta^2}\mathrm{erfc}\,\theta`,
+:math:`\theta = z/[2\sqrt{2y}(1-e^{-zw/2})]` — exactly the seed paper's :math:`F_{0,m}`; for
+:math:`y < 0` its erfi/Dawson (principal-value) continuation. :math:`F_{k,m}(0,z) = 0` exactly.
+All arguments are dimensionless (``y`` is the reduced curvature γ, ``z = ζ/ν``).
+
+Domain: any real ``y``; ``z > -1`` (the physical gas has ``z >= 0``; the impurity's mapped drag
+``z1/β`` may be negative); integer ``m >= 0`` (static). Inputs broadcast.
+
+Heat-flux integrals (THEORY §5.4, direct forms without 1/γ):
+
+.. math::
+
+    Q_y = \int_0^\infty dw\, e^{-(1+3z/2)w}\sigma\,[2\Psi_2 + (1+a^2w^2)\Psi_4], \quad
+    Q_x = \int_0^\infty dw\, e^{-(1+3z/2)w}\sigma w\,[4\Psi_2 + (1+a^2w^2)\Psi_4],
+
+:math:`\Psi_{2,4}` evaluated at :math:`y\sigma^2`.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import operator
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._config import check_float64, is_concrete
+from ._validate import check_finite, check_range
+from .basic import gaussian_averages, sigma_kernel
+from .quadrature import get_rule
+
+__all__ = ["F0m", "F1m", "f_moments", "heat_flux_integrals", "pv_imaginary_part"]
+
+
+def _as_index(m):
+    try:
+        m = operator.index(m)
+    except TypeError:
+        raise TypeError(f"m must be a static non-negative Python int, got {m!r}") from None
+    if m < 0:
+        raise ValueError(f"m must be a non-negative integer, got {m}")
+    return m
+
+
+def _prepare(y, z, rule):
+    check_float64(y, z, names=("y", "z"))
+    check_finite("y", y)
+    check_range("z", z, -1.0, None, lo_open=True)
+    y = jnp.asarray(y, dtype=float)
+    z = jnp.asarray(z, dtype=float)
+    y, z = jnp.broadcast_arrays(y, z)
+    return y, z, get_rule(rule)
+
+
+def _nodes(rule):
+    x, W = rule.nodes()
+    return jnp.asarray(x), jnp.asarray(W)
+
+
+def f_moments(y, z, ms0=(), ms1=(), *, rule="default", imag=False):
+    """Unchecked core: ``(F0[..., len(ms0)], F1[..., len(ms1)])`` sharing one evaluation of A, Φ₂.
+
+    ``y`` and ``z`` must already broadcast; ``ms0``/``ms1`` are tuples of static ints. With
+    ``imag=True`` a third output is :func:`pv_imaginary_part` from the same node evaluation.
+    """
+    rule = get_rule(rule)
+    x, W = _nodes(rule)
+    b = (1.0 + z)[..., None]
+    w = x / b
+    sig = sigma_kernel(w, z[..., None])
+    psi = y[..., None] * sig**2
+    names = (("A",) if ms0 else ()) + (("Phi2",) if ms1 else ())
+    vals = dict(zip(names, gaussian_averages(psi, names)))
+    out = []
+    for ms, name in ((ms0, "A"), (ms1, "Phi2")):
+        if not ms:
+            out.append(None)
+            continue
+        xm = np.stack([np.asarray(x_np) ** m for m in ms for x_np in [rule.nodes()[0]]])  # (M, N)
+        integ = jnp.einsum("...n,mn->...m", (vals[name] - 1.0) * W, jnp.asarray(xm))
+        scale = b ** (-(jnp.asarray(ms, dtype=float) + 1.0))
+        out.append(integ * scale)
+    if imag:
+        out.append(_imag_from_psi(psi, W, b[..., 0]))
+    return tuple(out)
+
+
+def _imag_from_psi(psi, W, b):
+    neg = psi < 0
+    th2 = -0.5 / jnp.where(neg, psi, -1.0)
+    val = jnp.where(neg, jnp.sqrt(math.pi * th2) * jnp.exp(-th2), 0.0)
+    return jnp.sum(W * val, axis=-1) / b
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3, 4))
+def _f_moments_jit(y, z, ms0, ms1, rule):
+    return f_moments(y, z, ms0, ms1, rule=rule)
+
+
+def F0m(y, z, m, *, rule="default"):
+    r""":math:`F_{0,m}(y, z)` (seed paper; erfi/Dawson continuation for y < 0).
+
+    Args:
+        y: reduced curvature (any real; array-like).
+        z: cooling rate / collision frequency, ``z > -1``.
+        m: static non-negative int.
+        rule: ``"fast"``, ``"default"``, ``"precise"``, an int node count or a rule object.
+
+    Returns:
+        Array of the broadcast shape of ``y`` and ``z``. Accuracy of ``"default"``: relative
+        ≤ 1e-10 (absolute ≤ 1e-14 where |F| < 1e-4) for y ∈ [-0.05, 10], z ∈ [0, 3], m ≤ 4.
+        Non-finite inputs raise outside ``jit``; inside, NaN propagates.
+    """
+    m = _as_index(m)
+    y, z, rule = _prepare(y, z, rule)
+    return _f_moments_jit(y, z, (m,), (), rule)[0][..., 0]
+
+
+def F1m(y, z, m, *, rule="default"):
+    r""":math:`F_{1,m}(y,z) = (1 + 2y\partial_y)F_{0,m}(y,z)`, from its own integrand
+    :math:`\Phi_2(y\sigma^2) - 1` (no autodiff). Same arguments and accuracy as :func:`F0m`."""
+    m = _as_index(m)
+    y, z, rule = _prepare(y, z, rule)
+    return _f_moments_jit(y, z, (), (m,), rule)[1][..., 0]
+
+
+def heat_flux_integrals(y, z, a, *, rule="default"):
+    r"""Direct heat-flux integrals :math:`(Q_y, Q_x)(y, z, a)` (THEORY §5.4); unchecked core.
+
+    At ``y = 0`` they reduce to the closed forms of THEORY §5.5 (z → 0: 5 + 18a², 14 + 72a²).
+    """
+    rule = get_rule(rule)
+    x, W = _nodes(rule)
+    y, z, a = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (y, z, a)))
+    c = (1.0 + 1.5 * z)[..., None]
+    w = x / c
+    sig = sigma_kernel(w, z[..., None])
+    psi = y[..., None] * sig**2
+    P2, P4 = gaussian_averages(psi, ("Psi2", "Psi4"))
+    shear = (1.0 + (a[..., None] * w) ** 2) * P4
+    # The rule starts at x_min = e^{u_min} > 0; below it the Q_y integrand is 5w + O(w^2), so
+    # the omitted piece is 5 w_min^2/2 (O(e^{-28}) relative, i.e. visible in float64).
+    w_min = getattr(rule, "x_min", 0.0) / c[..., 0]
+    Qy = jnp.sum(W * sig * (2.0 * P2 + shear), axis=-1) / c[..., 0] + 2.5 * w_min**2
+    Qx = jnp.sum(W * sig * w * (4.0 * P2 + shear), axis=-1) / c[..., 0]
+    return Qy, Qx
+
+
+def pv_imaginary_part(y, z, *, rule="default"):
+    r"""Imaginary part of :math:`G_{0,0} = P_{zz}/p` on the lateral continuations for y < 0.
+
+    :math:`\mathrm{Im}\,A_\pm = \pm\sqrt\pi\,\tilde\theta e^{-\tilde\theta^2}`; returns
+    :math:`\int_0^\infty e^{-(1+z)w}\sqrt\pi\tilde\theta e^{-\tilde\theta^2}dw` (0 for y ≥ 0), the size
+    of the intrinsic ambiguity of the principal-value branch (THEORY §6).
+    """
+    rule = get_rule(rule)
+    x, W = _nodes(rule)
+    y, z = jnp.broadcast_arrays(jnp.asarray(y, dtype=float), jnp.asarray(z, dtype=float))
+    b = (1.0 + z)[..., None]
+    sig = sigma_kernel(x / b, z[..., None])
+    return _imag_from_psi(y[..., None] * sig**2, W, b[..., 0])

@@ -1,0 +1,381 @@
+r"""Exact bulk solution of the nonlinear Couette flow of the granular gas (THEORY §5–§6).
+
+In the scaled coordinate :math:`ds = \nu\,dy` the bulk has :math:`\partial_s u_x = a`,
+:math:`(1/2m)\partial_s^2 T = -\gamma`, :math:`p = nT` uniform. The trace condition gives
+:math:`a^2` explicitly in terms of :math:`\gamma`:
+
+.. math::
+
+    a^2(\gamma; z) = \frac{3z/(1+z) - 2F_{0,0}(\gamma,z) - F_{1,0}(\gamma,z)}
+                          {2/(1+z)^3 + F_{1,2}(\gamma,z)} ,
+
+and the reduced rheology follows with :math:`G_{k,m} = m!/(1+z)^{m+1} + F_{k,m}(\gamma,z)`:
+
+.. math::
+
+    P_{yy}/p = G_{1,0},\; P_{zz}/p = G_{0,0},\; P_{xx}/p = G_{0,0} + a^2G_{1,2},\;
+    P_{xy}/p = -aG_{1,1},\; \eta^* = G_{1,1},\; N = (P_{xx}-P_{yy})/p,\; M = (P_{zz}-P_{yy})/p,
+
+    \kappa^* = Q_y/5, \qquad \phi^* = a Q_x/5 \quad (\text{direct integrals, no } 1/\gamma).
+
+All outputs are dimensionless: :math:`a = \nu^{-1}\partial_y u_x`, pressures over :math:`p`,
+:math:`\eta^* = \eta\nu/p`, heat-flux coefficients over :math:`\kappa_0 = 5p/(2m\nu)`.
+
+Branches: :math:`a \ge a_{th} = [\tfrac32 z(1+z)^2]^{1/2}` gives :math:`\gamma \ge 0`;
+:math:`a_c < a < a_{th}` the principal-value continuation :math:`\gamma \in (\gamma_c, 0)`, where
+:math:`\gamma_c` is the first local minimum of :math:`a^2(\gamma)` below 0 (or the first zero
+:math:`\gamma_0` of :math:`a^2` when :math:`z < z^* \approx 0.0721`; then :math:`a_c = 0`). Below
+:math:`a_c` there is no solution: NaN with ``converged = False``.
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._config import check_float64, is_concrete
+from ._validate import check_finite, check_range
+from .ffunctions import f_moments, heat_flux_integrals
+from .presets import get_model
+from .quadrature import get_rule
+from .roots import golden_min, implicit_root, newton_bisect
+
+__all__ = [
+    "GasSolution",
+    "gas_a2",
+    "threshold_shear",
+    "threshold_slope",
+    "critical_point",
+    "solve_gas",
+    "gas_rheology",
+]
+
+# Critical-point scan: geometric grid of gamma in [-G_MAX(z), -G_MIN].
+_SCAN_POINTS = 96
+_G_MIN = 1e-4
+
+
+class GasSolution(NamedTuple):
+    """Reduced bulk state of the gas (a pytree; every field has the batch shape of ``a``).
+
+    Attributes:
+        a: reduced shear rate; z: ζ/ν; gamma: curvature γ(a).
+        eta: η* = -P_xy/(p a); Pxx, Pyy, Pzz, Pxy: pressure tensor / p.
+        N: (P_xx-P_yy)/p; M: (P_zz-P_yy)/p; kappa: κ*; phi: φ*.
+        a_th: threshold (γ = 0); a_c: critical shear rate of the γ < 0 branch.
+        ambiguity: |Im P_zz/p| / |F_00| of the principal-value branch (0 for γ >= 0); values
+            above a few per cent mean the continuation is not trustworthy (THEORY §6).
+        converged: True where a root with |a²(γ) - a²| <= 1e-12 max(1, a²) was found.
+    """
+
+    a: jax.Array
+    z: jax.Array
+    gamma: jax.Array
+    eta: jax.Array
+    Pxx: jax.Array
+    Pyy: jax.Array
+    Pzz: jax.Array
+    Pxy: jax.Array
+    N: jax.Array
+    M: jax.Array
+    kappa: jax.Array
+    phi: jax.Array
+    a_th: jax.Array
+    a_c: jax.Array
+    ambiguity: jax.Array
+    converged: jax.Array
+
+
+# ----------------------------------------------------------------------------- explicit a^2(γ)
+def _a2(gamma, z, rule):
+    F0, F1 = f_moments(gamma, z, (0,), (0, 2), rule=rule)
+    num = 3.0 * z / (1.0 + z) - 2.0 * F0[..., 0] - F1[..., 0]
+    den = 2.0 / (1.0 + z) ** 3 + F1[..., 1]
+    return num / den
+
+
+def _threshold_a2(z):
+    return 1.5 * z * (1.0 + z) ** 2
+
+
+def gas_a2(gamma, z, *, rule="default"):
+    r"""Explicit :math:`a^2(\gamma; z)` of the trace condition (THEORY §5.2); any real γ, z >= 0."""
+    check_float64(gamma, z, names=("gamma", "z"))
+    check_finite("gamma", gamma)
+    check_range("z", z, 0.0, None)
+    g, z = jnp.broadcast_arrays(jnp.asarray(gamma, dtype=float), jnp.asarray(z, dtype=float))
+    return _a2(g, z, get_rule(rule))
+
+
+def threshold_shear(z):
+    r"""Threshold shear rate :math:`a_{th} = [\tfrac32 z (1+z)^2]^{1/2}` (γ = 0, uniform shear flow)."""
+    check_float64(z, names=("z",))
+    check_range("z", z, 0.0, None)
+    return jnp.sqrt(_threshold_a2(jnp.asarray(z, dtype=float)))
+
+
+def threshold_slope(z, *, rule="default"):
+    r""":math:`S_{th} = d(a^2)/d\gamma` at γ = 0 (= 5 at z = 0); THEORY §5.3."""
+    check_float64(z, names=("z",))
+    check_range("z", z, 0.0, None)
+    z = jnp.asarray(z, dtype=float)
+    return _slope0(z, get_rule(rule))
+
+
+def _slope0(z, rule):
+    return jax.jvp(lambda g: _a2(g, z, rule), (jnp.zeros_like(z),), (jnp.ones_like(z),))[1]
+
+
+def _slope0_closed(z):
+    """THEORY §5.3 closed form of S_th (initial guesses only; z J_22 switched to 24 z below 1e-3)."""
+    b, c, d = 1.0 + z, 1.0 + 1.5 * z, 1.0 + 2.0 * z
+    J02 = 2.0 / (b * c * d)
+    small = z < 1e-3
+    zs = jnp.where(small, 1.0, z)
+    zJ22 = jnp.where(small, 24.0 * z, 8.0 / zs * (b**-3 - 2.0 * c**-3 + d**-3))
+    return b**6 / 4.0 * (10.0 * J02 / b**3 + 9.0 * zJ22 / b)
+
+
+# ----------------------------------------------------------------------------- critical point
+def _critical(z, rule):
+    """(γ_c, a_c²) of the γ < 0 branch; γ_c = 0 and a_c² = 0 for z = 0 (no branch)."""
+    z = jnp.asarray(z, dtype=float)
+    g_max = 0.3 + z**2
+    t = jnp.asarray(np.linspace(0.0, 1.0, _SCAN_POINTS))
+    grid = -_G_MIN * (g_max[..., None] / _G_MIN) ** t  # (..., K): from -1e-4 down to -g_max
+    a2g = _a2(grid, z[..., None], rule)
+    a2_prev = jnp.concatenate([_threshold_a2(z)[..., None], a2g[..., :-1]], axis=-1)
+    g_prev = jnp.concatenate([jnp.zeros(z.shape + (1,)), grid[..., :-1]], axis=-1)
+    rising = a2g > a2_prev  # a² increases as γ decreases past the minimum
+    nonpos = a2g <= 0.0
+    hit = rising | nonpos
+    k = jnp.argmax(hit, axis=-1)
+    found = jnp.any(hit, axis=-1)
+    take = lambda arr, i: jnp.take_along_axis(arr, i[..., None], axis=-1)[..., 0]
+    is_zero = take(nonpos, k)
+    # bracket: zero crossing in [grid[k], g_prev[k]]; minimum in [grid[k], grid[k-2]]
+    lo = take(grid, k)
+    hi_zero = take(g_prev, k)
+    hi_min = take(g_prev, jnp.maximum(k - 1, 0))
+    hi_min = jnp.where(k >= 2, take(grid, jnp.maximum(k - 2, 0)), hi_min)
+
+    def solve_zero(lo, hi, z):
+        # a² increasing in γ on the bracket: root of a²
+        return newton_bisect(lambda g: _a2(g, z, rule), lo, hi, 0.5 * (lo + hi))
+
+    def solve_min(lo, hi, z):
+        # golden-section search: γ_c to ~1e-8 relative (a² is flat there), a_c² to rounding
+        return golden_min(lambda g: _a2(g, z, rule), lo, hi, iters=64)
+
+    g_zero = solve_zero(lo, hi_zero, z)
+    g_min = solve_min(lo, hi_min, z)
+    gc = jnp.where(found, jnp.where(is_zero, g_zero, g_min), -g_max)
+    a2c = jnp.where(is_zero, 0.0, _a2(gc, z, rule))
+    elastic = z == 0
+    gc = jnp.where(elastic, 0.0, gc)
+    a2c = jnp.where(elastic, 0.0, a2c)
+    return gc, jnp.maximum(a2c, 0.0)
+
+
+def critical_point(z, *, rule="default"):
+    r"""Critical point :math:`(\gamma_c, a_c)` of the principal-value branch (THEORY §6).
+
+    :math:`\gamma_c` is the first local minimum of :math:`a^2(\gamma)` for γ < 0; if :math:`a^2`
+    reaches zero first (z < z* ≈ 0.0721) :math:`\gamma_c = \gamma_0` (the zero) and :math:`a_c = 0`.
+    For z = 0 there is no γ < 0 branch: (0, 0).
+    """
+    check_float64(z, names=("z",))
+    check_range("z", z, 0.0, None)
+    gc, a2c = _critical_jit(jnp.asarray(z, dtype=float), get_rule(rule))
+    return gc, jnp.sqrt(a2c)
+
+
+_critical_jit = jax.jit(_critical, static_argnums=1)
+
+
+# ----------------------------------------------------------------------------- γ(a)
+def _gamma_solve(params, rule):
+    a, z, gc, a2c = params
+    a2 = a**2
+    ath2 = _threshold_a2(z)
+    upper = a2 >= ath2
+    f = lambda g: _a2(g, z, rule) - a2
+    # upper branch: [0, hi], hi doubled until f(hi) >= 0 (slope of a²(γ) exceeds 3 for γ >= 0,
+    # so the first guess almost always brackets)
+    hi0 = jnp.where(upper, jnp.maximum((a2 - ath2) / 3.0, 1e-3), 1e-3)
+
+    def grow(state):
+        i, lo, hi, _ = state
+        short = upper & (f(hi) < 0)
+        return i + 1, jnp.where(short, hi, lo), jnp.where(short, 2.0 * hi, hi), short
+
+    def need(state):
+        return (state[0] == 0) | ((state[0] < 60) & jnp.any(state[3]))
+
+    _, lo_up, hi_up, _ = jax.lax.while_loop(need, grow, (0, jnp.zeros_like(a2), hi0, jnp.ones_like(upper)))
+    lo = jnp.where(upper, lo_up, gc)
+    hi = jnp.where(upper, hi_up, 0.0)
+    x0 = (a2 - ath2) / _slope0_closed(z)
+    g = newton_bisect(f, lo, hi, x0)
+    exists = upper | (a2 >= a2c)
+    return jnp.where(exists, g, jnp.nan)
+
+
+def _gamma_residual(g, params, rule):
+    a, z = params[:2]
+    return _a2(g, z, rule) - a**2
+
+
+def gas_rheology(gamma, a, z, *, rule="default"):
+    """Reduced rheology of the gas at given (γ, a, z), without imposing the trace condition.
+
+    Returns a dict with eta, Pxx, Pyy, Pzz, Pxy, N, M, kappa, phi, the trace residual
+    ``Lambda - 1`` (zero on the solution curve, THEORY §5.2) and ``imag`` (Im P_zz/p of the
+    principal-value branch). Unchecked core used by :func:`solve_gas` and by the impurity mapping.
+    """
+    rule = get_rule(rule)
+    F0, F1, imag = f_moments(gamma, z, (0,), (0, 1, 2), rule=rule, imag=True)
+    b = 1.0 + z
+    F00, F10, F11, F12 = F0[..., 0], F1[..., 0], F1[..., 1], F1[..., 2]
+    G00, G10, G11, G12 = 1 / b + F00, 1 / b + F10, 1 / b**2 + F11, 2 / b**3 + F12
+    Qy, Qx = heat_flux_integrals(gamma, z, a, rule=rule)
+    M = F00 - F10
+    return dict(
+        eta=G11,
+        Pxx=G00 + a**2 * G12,
+        Pyy=G10,
+        Pzz=G00,
+        Pxy=-a * G11,
+        N=M + a**2 * G12,
+        M=M,
+        kappa=Qy / 5.0,
+        phi=a * Qx / 5.0,
+        F00=F00,
+        trace_residual=(2.0 * G00 + G10 + a**2 * G12) / 3.0 - 1.0,
+        imag=imag,
+    )
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _solve_gas_core(a, z, rule):
+    a = jnp.asarray(a, dtype=float)
+    z0 = jnp.asarray(z, dtype=float)
+    # The critical point depends on z only: computed before broadcasting, so that a sweep in a
+    # at fixed z pays for it once. It only bounds the bracket (no derivative flows through it).
+    z0_ok = (z0 >= 0) & jnp.isfinite(z0)
+    gc, a2c = jax.lax.stop_gradient(_critical(jnp.where(z0_ok, z0, 0.25), rule))
+    a, z, gc, a2c = jnp.broadcast_arrays(a, z0, gc, a2c)
+    valid = (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
+    a = jnp.where(valid, a, jnp.nan)
+    z = jnp.where(valid, z, jnp.nan)
+    a_safe = jnp.where(valid, a, 1.0)
+    z_safe = jnp.where(valid, z, 0.25)
+    solve = functools.partial(_gamma_solve, rule=rule)
+    residual = functools.partial(_gamma_residual, rule=rule)
+    gamma = implicit_root(residual, solve, (a_safe, z_safe, gc, a2c))
+    gamma = jnp.where(valid, gamma, jnp.nan)
+    g_safe = jnp.where(jnp.isfinite(gamma), gamma, 0.0)
+    rh = gas_rheology(g_safe, a_safe, z_safe, rule=rule)
+    ok = jnp.isfinite(gamma)
+    # trace condition Λ = 1 at the root (|Λ - 1| ~ rounding; 1e-12 leaves room for large a)
+    converged = ok & (jnp.abs(rh["trace_residual"]) <= 1e-12 * jnp.maximum(1.0, a_safe**2))
+    nanify = lambda v: jnp.where(ok, v, jnp.nan)
+    F00 = rh["F00"]
+    amb = jnp.where(g_safe < 0, rh["imag"] / jnp.abs(jnp.where(F00 == 0, 1.0, F00)), 0.0)
+    return GasSolution(
+        a=a,
+        z=z,
+        gamma=gamma,
+        eta=nanify(rh["eta"]),
+        Pxx=nanify(rh["Pxx"]),
+        Pyy=nanify(rh["Pyy"]),
+        Pzz=nanify(rh["Pzz"]),
+        Pxy=nanify(rh["Pxy"]),
+        N=nanify(rh["N"]),
+        M=nanify(rh["M"]),
+        kappa=nanify(rh["kappa"]),
+        phi=nanify(rh["phi"]),
+        a_th=jnp.where(valid, jnp.sqrt(_threshold_a2(z_safe)), jnp.nan),
+        a_c=jnp.where(valid, jnp.sqrt(a2c), jnp.nan),
+        ambiguity=nanify(amb),
+        converged=converged,
+    )
+
+
+def resolve_z(alpha, z, model):
+    """z from either ``alpha`` (through the preset) or directly; validates concrete inputs."""
+    if (alpha is None) == (z is None):
+        raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
+    if z is None:
+        check_float64(alpha, names=("alpha",))
+        check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
+        alpha = jnp.asarray(alpha, dtype=float)
+        ok = (alpha > 0) & (alpha <= 1)
+        return jnp.where(ok, get_model(model).z(alpha), jnp.nan)
+    check_float64(z, names=("z",))
+    check_range("z", z, 0.0, None)
+    return jnp.asarray(z, dtype=float)
+
+
+def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="raise"):
+    r"""Solve the gas: γ(a) and the reduced rheology at shear rate ``a``.
+
+    Args:
+        a: reduced shear rate :math:`a = \nu^{-1}\partial_y u_x >= 0` (array-like; broadcasts with
+            alpha/z).
+        alpha: restitution coefficient in (0, 1] (converted to z by ``model``), or
+        z: :math:`\zeta/\nu >= 0` directly (exactly one of alpha, z).
+        model: ``"gk"`` (default), ``"viscosity"`` or a model object (see :mod:`jaxcouette.presets`).
+        rule: quadrature accuracy (``"fast"``, ``"default"``, ``"precise"``, node count, rule).
+        errors: ``"raise"`` (default): a concrete (non-traced) call raises ``ValueError`` for bad
+            input and for a < a_c; ``"nan"``: return NaN with ``converged = False`` instead.
+
+    Returns:
+        :class:`GasSolution`. γ and every output are differentiable in a, alpha and z with
+        implicit-function derivatives (exact to root tolerance, any order).
+
+    NaN policy (under ``jit``/``vmap``/``grad``, where inputs cannot be inspected): invalid inputs
+    (alpha outside (0,1], a < 0, z < 0, NaN/inf) and a < a_c give NaN outputs and
+    ``converged = False``; nothing hangs (all loops have fixed budgets).
+    """
+    if errors not in ("raise", "nan"):
+        raise ValueError(f"errors must be 'raise' or 'nan', got {errors!r}")
+    concrete = is_concrete(a, alpha, z)
+    check_float64(a, names=("a",))
+    if concrete and errors == "raise":
+        check_range("a", a, 0.0, None)
+        zz = resolve_z(alpha, z, model)
+    else:
+        try:
+            zz = resolve_z(alpha, z, model) if not concrete else _resolve_z_nan(alpha, z, model)
+        except ValueError:
+            raise
+    sol = _solve_gas_core(a, zz, get_rule(rule))
+    if concrete and errors == "raise":
+        conv = np.asarray(sol.converged)
+        if not np.all(conv):
+            i = np.unravel_index(np.argmin(conv), conv.shape) if conv.shape else ()
+            av = float(np.asarray(sol.a)[i])
+            ac = float(np.asarray(sol.a_c)[i])
+            if av < ac:
+                raise ValueError(
+                    f"no Couette solution: a = {av:.6g} is below the critical shear rate "
+                    f"a_c = {ac:.6g} (z = {float(np.asarray(sol.z)[i]):.6g}) of the gamma < 0 branch; "
+                    "pass errors='nan' to get NaN instead"
+                )
+            raise ValueError(f"gamma(a) root finding did not converge at a = {av:.6g}")
+    return sol
+
+
+def _resolve_z_nan(alpha, z, model):
+    """Like :func:`resolve_z` but invalid concrete values become NaN (errors='nan')."""
+    if (alpha is None) == (z is None):
+        raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
+    if z is None:
+        alpha = jnp.asarray(alpha, dtype=float)
+        ok = (alpha > 0) & (alpha <= 1)
+        return jnp.where(ok, get_model(model).z(alpha), jnp.nan)
+    return jnp.asarray(z, dtype=float)

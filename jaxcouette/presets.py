@@ -1,0 +1,146 @@
+r"""Collision-frequency conventions ("presets") of the kinetic model.
+
+The seed paper only states that the effective collision frequency is
+:math:`\nu_2 \propto n_2 T_2^{1/2}`; the normalisation :math:`\nu = (1+\alpha) K n d^2 (T/m)^{1/2}`
+is a modelling choice. Every preset belongs to the one-parameter family labelled by
+:math:`\rho = (8\sqrt\pi/3)/K`:
+
+.. math::
+
+    z \equiv \zeta_2/\nu_2 = \rho (1-\alpha)/2, \qquad
+    \beta(\chi) = \frac{1+\alpha_{12}}{1+\alpha}\Big(\frac{1+\omega}{2}\Big)^2
+                  \Big(\frac{1+\chi/\mu}{2}\Big)^{1/2},
+
+    z_1(\chi) = \rho\, z_1^{gk}(\chi) + (\rho-1)\,\beta(\chi)\,\frac{2\mu(1-1/\chi)}{(1+\mu)^2},
+    \qquad
+    z_1^{gk}(\chi) = \frac{1-\alpha_{12}^2}{1+\alpha}\Big(\frac{1+\omega}{2}\Big)^2
+                  \Big(\frac{1+\chi/\mu}{2}\Big)^{1/2} \frac{1+\mu/\chi}{(1+\mu)^2},
+
+    \tau(\chi) = T_{12}/T_2 = \frac{(1+\mu^2)\chi + 2\mu}{(1+\mu)^2}.
+
+* ``"gk"`` (default, :math:`\rho = 1`, :math:`K = 8\sqrt\pi/3`): the relaxation term reproduces the
+  elastic-hard-sphere momentum/energy transfer between Maxwellians; :math:`\nu = (5/6)(1+\alpha)p/\eta_0`.
+* ``"viscosity"`` (:math:`\rho = 5/3`, :math:`K = 8\sqrt\pi/5`): :math:`\nu_{22}` fitted to the
+  elastic Navier--Stokes shear viscosity, :math:`\nu = ((1+\alpha)/2) p/\eta_0`; :math:`\zeta_{12}` is
+  re-fixed so that the total energy transfer stays the inelastic-hard-sphere value.
+
+All quantities are dimensionless ratios to the gas collision frequency :math:`\nu_2`.
+A user can supply other laws with :class:`CustomModel`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax.numpy as jnp
+
+__all__ = [
+    "CollisionModel",
+    "CustomModel",
+    "GK",
+    "VISCOSITY",
+    "get_model",
+    "zeta_over_nu",
+    "impurity_rates",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class CollisionModel:
+    """A member of the preset family, labelled by ``rho = (8 sqrt(pi)/3)/K``.
+
+    Attributes:
+        name: label used in outputs.
+        rho: ratio of the transfer-matching constant ``8 sqrt(pi)/3`` to the model's ``K``.
+    """
+
+    name: str
+    rho: float
+
+    @property
+    def K(self) -> float:
+        """Collision-frequency constant ``K`` in ``nu = (1 + alpha) K n d^2 (T/m)^{1/2}``."""
+        return (8.0 * math.sqrt(math.pi) / 3.0) / self.rho
+
+    def z(self, alpha):
+        """Gas ratio ``z = zeta_2/nu_2 = rho (1 - alpha)/2``."""
+        return self.rho * (1.0 - alpha) / 2.0
+
+    def rates(self, chi, *, alpha, alpha12, mu, omega):
+        """Impurity laws ``(beta, z1, tau)`` at temperature ratio ``chi`` (all / nu_2 or / T_2)."""
+        beta, z1_gk, tau = _gk_rates(chi, alpha, alpha12, mu, omega)
+        if self.rho == 1.0:
+            return beta, z1_gk, tau
+        one_minus_tau_over_chi = 2.0 * mu * (1.0 - 1.0 / chi) / (1.0 + mu) ** 2
+        z1 = self.rho * z1_gk + (self.rho - 1.0) * beta * one_minus_tau_over_chi
+        return beta, z1, tau
+
+
+@dataclasses.dataclass(frozen=True)
+class CustomModel:
+    """User-supplied collision laws, for research on other kinetic models.
+
+    Args:
+        name: label.
+        z_of_alpha: ``alpha -> z`` (gas cooling rate / collision frequency).
+        rates_fn: ``(chi, alpha, alpha12, mu, omega) -> (beta, z1, tau)``, JAX-traceable and smooth
+            in every argument (it is differentiated by the implicit-function rule).
+    """
+
+    name: str
+    z_of_alpha: Callable
+    rates_fn: Callable | None = None
+
+    def z(self, alpha):
+        return self.z_of_alpha(alpha)
+
+    def rates(self, chi, *, alpha, alpha12, mu, omega):
+        if self.rates_fn is None:
+            raise ValueError(f"model {self.name!r} has no impurity laws (rates_fn)")
+        return self.rates_fn(chi, alpha, alpha12, mu, omega)
+
+
+def _gk_rates(chi, alpha, alpha12, mu, omega):
+    size = ((1.0 + omega) / 2.0) ** 2
+    speed = jnp.sqrt((1.0 + chi / mu) / 2.0)
+    beta = (1.0 + alpha12) / (1.0 + alpha) * size * speed
+    z1 = (1.0 - alpha12**2) / (1.0 + alpha) * size * speed * (1.0 + mu / chi) / (1.0 + mu) ** 2
+    tau = ((1.0 + mu**2) * chi + 2.0 * mu) / (1.0 + mu) ** 2
+    return beta, z1, tau
+
+
+GK = CollisionModel("gk", 1.0)
+VISCOSITY = CollisionModel("viscosity", 5.0 / 3.0)
+_PRESETS = {"gk": GK, "viscosity": VISCOSITY}
+
+
+def get_model(model) -> CollisionModel | CustomModel:
+    """Return the model object for a preset name or pass a model object through."""
+    if isinstance(model, (CollisionModel, CustomModel)):
+        return model
+    if isinstance(model, str) and model in _PRESETS:
+        return _PRESETS[model]
+    raise ValueError(
+        f"model must be one of {sorted(_PRESETS)} or a CollisionModel/CustomModel, got {model!r}"
+    )
+
+
+def zeta_over_nu(alpha, model="gk"):
+    r"""Gas cooling rate over collision frequency, :math:`z = \zeta_2/\nu_2`.
+
+    ``"gk"``: :math:`z = (1-\alpha)/2`; ``"viscosity"``: :math:`z = (5/6)(1-\alpha)`.
+    ``alpha`` must lie in (0, 1]; under ``jit`` no check is made.
+    """
+    from ._validate import check_range
+
+    check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
+    return get_model(model).z(jnp.asarray(alpha, dtype=float))
+
+
+def impurity_rates(chi, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk"):
+    r"""The impurity laws :math:`(\beta, z_1, \tau)` of the chosen preset at :math:`\chi = T_1/T_2`."""
+    alpha12 = alpha if alpha12 is None else alpha12
+    return get_model(model).rates(
+        jnp.asarray(chi, dtype=float), alpha=alpha, alpha12=alpha12, mu=mass_ratio, omega=size_ratio
+    )

@@ -1,0 +1,116 @@
+r"""Scalar root finding with implicit-function derivatives.
+
+:func:`newton_bisect` is a safeguarded Newton iteration inside a bracket (a Newton step that
+leaves the current bracket, or is not finite, is replaced by bisection), written with
+``lax.while_loop`` so it traces, jits and vmaps. It is never differentiated: :func:`implicit_root`
+attaches the implicit-function rule
+
+.. math::  f(x^*(p), p) = 0 \;\Rightarrow\; dx^* = -\,\partial_p f \cdot dp \,/\, \partial_x f ,
+
+through ``jax.custom_jvp``. The rule is itself differentiable, so derivatives of any order (and
+reverse mode, by JAX's linearise-and-transpose of the JVP) are exact to root tolerance.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+__all__ = ["newton_bisect", "golden_min", "implicit_root"]
+
+
+def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300):
+    """Root of the increasing function ``f`` in ``[lo, hi]`` (``f(lo) <= 0 <= f(hi)`` assumed).
+
+    Args:
+        f: scalar function ``x -> f(x)`` (JAX-traceable); its derivative is taken by ``jax.jvp``.
+        lo, hi: bracket; x0: starting point (clipped into the bracket).
+        max_iter: iteration budget (each iteration costs one value + one derivative).
+        rtol, atol: stop when the step is below ``rtol*|x| + atol`` or ``f(x) == 0``.
+
+    Works elementwise on arrays (the loop runs until every element has converged; converged
+    elements are frozen).
+
+    Returns:
+        The root estimate. Bracket violations are not detected here; callers check the residual.
+    """
+    lo = jnp.asarray(lo, dtype=float)
+    hi = jnp.asarray(hi, dtype=float)
+    x0 = jnp.clip(jnp.asarray(x0, dtype=float), lo, hi)
+
+    def f_and_df(x):
+        return jax.jvp(f, (x,), (jnp.ones_like(x),))
+
+    def cond(state):
+        i, x, lo, hi, step = state
+        return (i < max_iter) & jnp.any(jnp.abs(step) > rtol * jnp.abs(x) + atol)
+
+    def body(state):
+        i, x, lo, hi, step = state
+        fx, dfx = f_and_df(x)
+        lo = jnp.where(fx < 0, x, lo)
+        hi = jnp.where(fx > 0, x, hi)
+        x_newton = x - fx / dfx
+        ok = jnp.isfinite(x_newton) & (x_newton > lo) & (x_newton < hi)
+        x_new = jnp.where(ok, x_newton, 0.5 * (lo + hi))
+        done = (fx == 0) | ~(jnp.abs(step) > rtol * jnp.abs(x) + atol)
+        x_new = jnp.where(done, x, x_new)
+        step = jnp.where(done, 0.0, x_new - x)
+        return i + 1, x_new, lo, hi, step
+
+    lo, hi, x0 = jnp.broadcast_arrays(lo, hi, x0)
+    state = (jnp.asarray(0), x0, lo, hi, jnp.full_like(x0, jnp.inf))
+    _, x, _, _, _ = lax.while_loop(cond, body, state)
+    return x
+
+
+def golden_min(f, lo, hi, *, iters=64):
+    """Minimiser of the unimodal ``f`` on ``[lo, hi]`` by golden-section search (fixed budget).
+
+    Elementwise on arrays. ``iters`` golden steps shrink the bracket by 0.618**iters (64 steps:
+    4e-14 of the initial width; the attainable accuracy in x is ~sqrt(eps) relative since f is
+    flat at its minimum).
+    """
+    r = 0.5 * (jnp.sqrt(5.0) - 1.0)
+    lo, hi = jnp.broadcast_arrays(jnp.asarray(lo, dtype=float), jnp.asarray(hi, dtype=float))
+    c = hi - r * (hi - lo)
+    d = lo + r * (hi - lo)
+
+    def body(_, state):
+        lo, hi, c, d, fc, fd = state
+        left = fc < fd  # minimum in [lo, d]
+        lo_n = jnp.where(left, lo, c)
+        hi_n = jnp.where(left, d, hi)
+        c_n = jnp.where(left, hi_n - r * (hi_n - lo_n), d)
+        d_n = jnp.where(left, c, lo_n + r * (hi_n - lo_n))
+        x_new = jnp.where(left, c_n, d_n)
+        f_new = f(x_new)
+        fc_n = jnp.where(left, f_new, fd)
+        fd_n = jnp.where(left, fc, f_new)
+        return lo_n, hi_n, c_n, d_n, fc_n, fd_n
+
+    state = lax.fori_loop(0, iters, body, (lo, hi, c, d, f(c), f(d)))
+    lo, hi = state[0], state[1]
+    return 0.5 * (lo + hi)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def implicit_root(residual, solve, params):
+    """``x = solve(params)`` with ``residual(x, params) = 0``, differentiated implicitly.
+
+    ``residual`` and ``solve`` must not close over traced values: every array they depend on goes
+    through ``params`` (a pytree). ``x`` is a scalar (or an array of independent scalars when
+    ``residual`` acts elementwise).
+    """
+    return solve(params)
+
+
+@implicit_root.defjvp
+def _implicit_root_jvp(residual, solve, primals, tangents):
+    (params,), (dparams,) = primals, tangents
+    x = implicit_root(residual, solve, params)
+    fx = jax.jvp(lambda x_: residual(x_, params), (x,), (jnp.ones_like(x),))[1]
+    fp = jax.jvp(lambda p_: residual(x, p_), (params,), (dparams,))[1]
+    return x, -fp / fx
