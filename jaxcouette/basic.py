@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -66,6 +67,27 @@ def _horner(coeffs, x):
     return lax.fori_loop(1, len(coeffs), lambda i, acc: acc * x + c[i], jnp.full_like(x, coeffs[0]))
 
 
+@jax.custom_jvp
+def _A_closed(psi):
+    """A(psi) from erfcx (psi > 0) or Dawson (psi < 0); psi must be bounded away from 0.
+
+    Its derivative A' = -Psi2 = -t[(1+2t)A - 2t], t = 1/(2 psi), is written in terms of A itself,
+    so derivatives of any order cost no further erfcx/dawsn evaluations (and compile small).
+    """
+    pos = psi > 0
+    theta_p = jnp.where(pos, 1.0 / jnp.sqrt(jnp.where(pos, 2.0 * psi, 1.0)), 1.0)
+    theta_n = jnp.where(pos, 1.0, 1.0 / jnp.sqrt(jnp.where(pos, 1.0, -2.0 * psi)))
+    return jnp.where(pos, _SQRT_PI * theta_p * erfcx(theta_p), 2.0 * theta_n * dawsn(theta_n))
+
+
+@_A_closed.defjvp
+def _A_closed_jvp(primals, tangents):
+    (psi,), (dpsi,) = primals, tangents
+    A = _A_closed(psi)
+    t = 0.5 / psi
+    return A, -t * ((1.0 + 2.0 * t) * A - 2.0 * t) * dpsi
+
+
 def gaussian_averages(psi, which=("A",)):
     """Evaluate the requested averages among ``"A", "Phi2", "Psi2", "Psi4"`` at ``psi`` (any real).
 
@@ -75,10 +97,7 @@ def gaussian_averages(psi, which=("A",)):
     small = jnp.abs(psi) < PSI_SWITCH
     psi_ser = jnp.where(small, psi, 0.0)
     psi_cf = jnp.where(small, 1.0, psi)
-    pos = psi_cf > 0
-    theta_p = jnp.where(pos, 1.0 / jnp.sqrt(jnp.where(pos, 2.0 * psi_cf, 1.0)), 1.0)
-    theta_n = jnp.where(pos, 1.0, 1.0 / jnp.sqrt(jnp.where(pos, 1.0, -2.0 * psi_cf)))
-    A_cf = jnp.where(pos, _SQRT_PI * theta_p * erfcx(theta_p), 2.0 * theta_n * dawsn(theta_n))
+    A_cf = _A_closed(psi_cf)
     t = 0.5 / psi_cf
     closed = {}
 

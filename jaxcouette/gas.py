@@ -162,18 +162,15 @@ def _critical(z, rule):
     hi_min = take(g_prev, jnp.maximum(k - 1, 0))
     hi_min = jnp.where(k >= 2, take(grid, jnp.maximum(k - 2, 0)), hi_min)
 
-    def solve_zero(lo, hi, z):
-        # a² increasing in γ on the bracket: root of a²
-        return newton_bisect(lambda g: _a2(g, z, rule), lo, hi, 0.5 * (lo + hi))
-
-    def solve_min(lo, hi, z):
-        # golden-section search: γ_c to ~1e-8 relative (a² is flat there), a_c² to rounding
-        return golden_min(lambda g: _a2(g, z, rule), lo, hi, iters=64)
-
-    g_zero = solve_zero(lo, hi_zero, z)
-    g_min = solve_min(lo, hi_min, z)
-    gc = jnp.where(found, jnp.where(is_zero, g_zero, g_min), -g_max)
-    a2c = jnp.where(is_zero, 0.0, _a2(gc, z, rule))
+    # One golden-section search serves both cases: the minimum of a² (kind "min"), or the zero
+    # γ0 of a² as the minimum of |a²| on its sign-change bracket (kind "zero").
+    hi = jnp.where(is_zero, hi_zero, hi_min)
+    h = lambda g: (lambda v: jnp.where(is_zero[..., None] if g.ndim > z.ndim else is_zero, jnp.abs(v), v))(
+        _a2(g, z[..., None] if g.ndim > z.ndim else z, rule)
+    )
+    g_best, h_best = golden_min(h, lo, hi, iters=80)
+    gc = jnp.where(found, g_best, -g_max)
+    a2c = jnp.where(is_zero | ~found, 0.0, h_best)
     elastic = z == 0
     gc = jnp.where(elastic, 0.0, gc)
     a2c = jnp.where(elastic, 0.0, a2c)

@@ -16,6 +16,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 __all__ = ["newton_bisect", "golden_min", "implicit_root"]
@@ -69,14 +70,16 @@ def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300):
 def golden_min(f, lo, hi, *, iters=64):
     """Minimiser of the unimodal ``f`` on ``[lo, hi]`` by golden-section search (fixed budget).
 
-    Elementwise on arrays. ``iters`` golden steps shrink the bracket by 0.618**iters (64 steps:
-    4e-14 of the initial width; the attainable accuracy in x is ~sqrt(eps) relative since f is
-    flat at its minimum).
+    Elementwise on arrays; returns ``(x_min, f(x_min))``. ``iters`` golden steps shrink the bracket
+    by 0.618**iters (64 steps: 4e-14 of the initial width; at a smooth minimum the attainable
+    accuracy in x is ~sqrt(eps) relative, at a kink such as |g| at a zero of g it is ~eps).
+    ``f`` is traced twice only (initial pair, loop body), which keeps compiled programs small.
     """
-    r = 0.5 * (jnp.sqrt(5.0) - 1.0)
+    r = 0.5 * (np.sqrt(5.0) - 1.0)
     lo, hi = jnp.broadcast_arrays(jnp.asarray(lo, dtype=float), jnp.asarray(hi, dtype=float))
     c = hi - r * (hi - lo)
     d = lo + r * (hi - lo)
+    fcd = f(jnp.stack([c, d], axis=-1))
 
     def body(_, state):
         lo, hi, c, d, fc, fd = state
@@ -85,15 +88,12 @@ def golden_min(f, lo, hi, *, iters=64):
         hi_n = jnp.where(left, d, hi)
         c_n = jnp.where(left, hi_n - r * (hi_n - lo_n), d)
         d_n = jnp.where(left, c, lo_n + r * (hi_n - lo_n))
-        x_new = jnp.where(left, c_n, d_n)
-        f_new = f(x_new)
-        fc_n = jnp.where(left, f_new, fd)
-        fd_n = jnp.where(left, fc, f_new)
-        return lo_n, hi_n, c_n, d_n, fc_n, fd_n
+        f_new = f(jnp.where(left, c_n, d_n))
+        return lo_n, hi_n, c_n, d_n, jnp.where(left, f_new, fd), jnp.where(left, fc, f_new)
 
-    state = lax.fori_loop(0, iters, body, (lo, hi, c, d, f(c), f(d)))
-    lo, hi = state[0], state[1]
-    return 0.5 * (lo + hi)
+    _, _, c, d, fc, fd = lax.fori_loop(0, iters, body, (lo, hi, c, d, fcd[..., 0], fcd[..., 1]))
+    left = fc <= fd
+    return jnp.where(left, c, d), jnp.where(left, fc, fd)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))

@@ -1,0 +1,276 @@
+r"""Exact solution for a granular impurity (tracer) in the sheared granular gas (THEORY §7).
+
+With β = ν̄₁₂/ν₂, z₁ = ζ₁₂/ν₂ and τ = T₁₂/T₂ (functions of χ = T₁/T₂ through the collision model),
+the impurity equation maps onto the gas problem with
+
+.. math::
+
+    \tilde a = a/\beta, \qquad \tilde z = z_1/\beta, \qquad \tilde\gamma = \tau\gamma/(\mu\beta^2),
+
+and the trace condition becomes an equation for χ:
+
+.. math::
+
+    R(\chi) \equiv \chi/\tau(\chi) - \Lambda(\tilde a, \tilde\gamma, \tilde z) = 0, \qquad
+    \Lambda = \tfrac13\,[2G_{0,0} + G_{1,0} + \tilde a^2 G_{1,2}](\tilde\gamma, \tilde z).
+
+Reduced outputs (p₁ = n₁T₁; heat flux normalised by 5p₁/(2m₁ν₂)):
+
+.. math::
+
+    \eta_1^* = \frac{\tau G_{1,1}}{\chi\beta},\quad
+    N_1 = \frac{\tau}{\chi}[G_{0,0} + \tilde a^2 G_{1,2} - G_{1,0}],\quad
+    M_1 = \frac{\tau}{\chi}[G_{0,0} - G_{1,0}],\quad
+    \kappa_1^* = \frac{\tau^2 Q_y}{5\beta\chi},\quad \phi_1^* = \frac{\tau^2 \tilde a Q_x}{5\beta\chi},
+
+all evaluated at (γ̃, z̃, ã). The impurity inherits the gas branch (γ < 0 ⇒ γ̃ < 0). Admissibility:
+β + z₁ > 0 (for the "viscosity" preset this excludes χ below the pole χ_pole).
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._config import check_float64, is_concrete
+from ._validate import check_range
+from .ffunctions import f_moments
+from .gas import GasSolution, _solve_gas_core, gas_rheology
+from .presets import CollisionModel, CustomModel, get_model
+from .quadrature import get_rule
+from .roots import implicit_root, newton_bisect
+
+__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
+
+_CHI_MIN, _CHI_MAX = 1e-3, 1e3
+
+
+class ImpuritySolution(NamedTuple):
+    """Reduced state of the impurity (a pytree).
+
+    Attributes:
+        chi: T₁/T₂; beta, z1, tau: the model's laws at chi; a_t, z_t, gamma_t: mapped ã, z̃, γ̃.
+        eta1, N1, M1: η₁*, N₁, M₁; Pxx1, Pyy1, Pzz1: P₁ᵢᵢ/p₁; kappa1, phi1: κ₁*, φ₁*.
+        gas: the :class:`~jaxcouette.gas.GasSolution` used; converged: gas converged and
+        |R(χ)| <= 1e-12.
+    """
+
+    chi: jax.Array
+    beta: jax.Array
+    z1: jax.Array
+    tau: jax.Array
+    a_t: jax.Array
+    z_t: jax.Array
+    gamma_t: jax.Array
+    eta1: jax.Array
+    N1: jax.Array
+    M1: jax.Array
+    Pxx1: jax.Array
+    Pyy1: jax.Array
+    Pzz1: jax.Array
+    kappa1: jax.Array
+    phi1: jax.Array
+    gas: GasSolution
+    converged: jax.Array
+
+
+def _mapped(chi, a, gamma, alpha, alpha12, mu, omega, model):
+    beta, z1, tau = model.rates(chi, alpha=alpha, alpha12=alpha12, mu=mu, omega=omega)
+    return beta, z1, tau, a / beta, z1 / beta, tau * gamma / (mu * beta**2)
+
+
+def _residual_core(chi, params, model, rule):
+    a, gamma, alpha, alpha12, mu, omega = params
+    beta, z1, tau, at, zt, gt = _mapped(chi, a, gamma, alpha, alpha12, mu, omega, model)
+    ok = zt > -1.0 + 1e-12
+    zt_s = jnp.where(ok, zt, 0.0)
+    F0, F1 = f_moments(gt, zt_s, (0,), (0, 2), rule=rule)
+    b = 1.0 + zt_s
+    lam = 1.0 / b + (2.0 / 3.0) * at**2 / b**3 + (2.0 * F0[..., 0] + F1[..., 0] + at**2 * F1[..., 1]) / 3.0
+    return jnp.where(ok, chi / tau - lam, -jnp.inf)
+
+
+def impurity_residual(chi, a, gamma, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk", rule="default"):
+    r"""The χ equation's residual :math:`R(\chi) = \chi/\tau - \Lambda(\tilde a,\tilde\gamma,\tilde z)`
+    at a gas state (a, γ); −inf where β + z₁ <= 0 (inadmissible). Unchecked; broadcasts."""
+    alpha12 = alpha if alpha12 is None else alpha12
+    args = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio)))
+    return _residual_core(args[0], tuple(args[1:]), get_model(model), get_rule(rule))
+
+
+def _chi_bounds(params, model):
+    """log-χ search interval: [log 1e-3, log 1e3], raised above the admissibility pole β + z₁ = 0."""
+    a, gamma, alpha, alpha12, mu, omega = params
+
+    def adm(u):
+        beta, z1, _ = model.rates(jnp.exp(u), alpha=alpha, alpha12=alpha12, mu=mu, omega=omega)
+        return beta + z1
+
+    u_lo0 = jnp.full_like(a, np.log(_CHI_MIN))
+    u_hi = jnp.full_like(a, np.log(_CHI_MAX))
+    pole = adm(u_lo0) <= 0
+    # zero-width bracket (immediate stop) when there is no pole
+    u_pole = newton_bisect(adm, u_lo0, jnp.where(pole, u_hi, u_lo0), 0.5 * (u_lo0 + u_hi), max_iter=80)
+    return jnp.where(pole, u_pole + 1e-4, u_lo0), u_hi
+
+
+def _first_sign_change(grid, R):
+    """Bracket of the first − → + sign change along the last axis, its residuals and a flag."""
+    R = jnp.where(jnp.isfinite(R), R, -1.0)  # NaN / pole side counts as "below"
+    change = (R[..., :-1] < 0) & (R[..., 1:] >= 0)
+    k = jnp.argmax(change, axis=-1)
+    take = lambda arr, i: jnp.take_along_axis(arr, i[..., None], axis=-1)[..., 0]
+    return take(grid, k), take(grid, k + 1), take(R, k), take(R, k + 1), jnp.any(change, axis=-1)
+
+
+def _chi_solve(params, model, rule):
+    """Root of R(χ) in log χ.
+
+    1. χ₀ from the F-free equation R₀(χ) = χ/τ − 1/(1+z̃) − (2/3)ã²/(1+z̃)³ (R at γ̃ = 0, exact at
+       threshold; a cheap 64-point scan + Newton).
+    2. R on χ₀·e^{±(0.03, 0.1, 0.3, 1, 3, 14)} (clipped to the interval, so the ends are always
+       included): first − → + sign change, then Newton–bisection started at the secant point.
+    """
+    a, gamma, alpha, alpha12, mu, omega = params
+    u_lo, u_hi = _chi_bounds(params, model)
+
+    def R0(u):
+        chi = jnp.exp(u)
+        beta, z1, tau, at, zt, _ = _mapped(chi, a[..., None] if u.ndim > a.ndim else a, 0.0,
+                                          *(p[..., None] if u.ndim > a.ndim else p for p in (alpha, alpha12, mu, omega)),
+                                          model)
+        b = 1.0 + zt
+        return jnp.where(b > 1e-12, chi / tau - 1.0 / b - (2.0 / 3.0) * at**2 / b**3, -1.0)
+
+    t = jnp.asarray(np.linspace(0.0, 1.0, 64))
+    g0 = u_lo[..., None] + (u_hi - u_lo)[..., None] * t
+    lo0, hi0, _, _, found0 = _first_sign_change(g0, R0(g0))
+    u0 = newton_bisect(R0, lo0, hi0, 0.5 * (lo0 + hi0))
+    u0 = jnp.where(found0, u0, 0.0)
+
+    f = lambda u: _residual_core(jnp.exp(u), params, model, rule)
+    offs = np.array([-14.0, -3.0, -1.0, -0.3, -0.1, -0.03, 0.0, 0.03, 0.1, 0.3, 1.0, 3.0, 14.0])
+    loc = jnp.clip(u0[..., None] + jnp.asarray(offs), u_lo[..., None], u_hi[..., None])
+    p_b = lambda grid: tuple(jnp.broadcast_to(p[..., None], grid.shape) for p in params)
+    lo, hi, flo, fhi, found = _first_sign_change(loc, _residual_core(jnp.exp(loc), p_b(loc), model, rule))
+    x0 = lo - flo * (hi - lo) / (fhi - flo)
+    x0 = jnp.where(jnp.isfinite(x0), x0, 0.5 * (lo + hi))
+    u = newton_bisect(f, lo, hi, x0)
+    return jnp.where(found, jnp.exp(u), jnp.nan)
+
+
+def _chi_residual(chi, params, model, rule):
+    return _residual_core(chi, params, model, rule)
+
+
+@functools.partial(jax.jit, static_argnums=(6, 7))
+def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, model, rule):
+    gas = _solve_gas_core(a, gas_z, rule)
+    a, alpha, alpha12, mu, omega, gamma = jnp.broadcast_arrays(
+        *(jnp.asarray(v, dtype=float) for v in (a, alpha, alpha12, mu, omega, gas.gamma))
+    )
+    valid = (
+        jnp.isfinite(gamma) & (alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
+        & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12)
+    )
+    safe = lambda v, d: jnp.where(valid, v, d)
+    params = (safe(a, 1.0), safe(gamma, 0.05), safe(alpha, 0.5), safe(alpha12, 0.5), safe(mu, 1.0), safe(omega, 1.0))
+    solve = functools.partial(_chi_solve, model=model, rule=rule)
+    residual = functools.partial(_chi_residual, model=model, rule=rule)
+    chi = implicit_root(residual, solve, params)
+    ok = valid & jnp.isfinite(chi)
+    chi_s = jnp.where(ok, chi, 1.0)
+    beta, z1, tau, at, zt, gt = _mapped(chi_s, *params, model)
+    zt_s = jnp.where(zt > -2.0 / 3.0, zt, 0.0)
+    rh = gas_rheology(gt, at, zt_s, rule=rule)
+    r = tau / chi_s
+    res = r * 0 + _residual_core(chi_s, params, model, rule)
+    converged = ok & gas.converged & (jnp.abs(res) <= 1e-12)
+    nan = lambda v: jnp.where(ok, v, jnp.nan)
+    return ImpuritySolution(
+        chi=nan(chi),
+        beta=nan(beta),
+        z1=nan(z1),
+        tau=nan(tau),
+        a_t=nan(at),
+        z_t=nan(zt),
+        gamma_t=nan(gt),
+        eta1=nan(r * rh["eta"] / beta),
+        N1=nan(r * rh["N"]),
+        M1=nan(r * rh["M"]),
+        Pxx1=nan(r * rh["Pxx"]),
+        Pyy1=nan(r * rh["Pyy"]),
+        Pzz1=nan(r * rh["Pzz"]),
+        kappa1=nan(tau * r * rh["kappa"] / beta),
+        phi1=nan(tau * r * rh["phi"] / beta),
+        gas=gas,
+        converged=converged,
+    )
+
+
+def solve_impurity(
+    a,
+    *,
+    alpha,
+    alpha12=None,
+    mass_ratio,
+    size_ratio=1.0,
+    model="gk",
+    rule="default",
+    errors="raise",
+):
+    r"""Solve the impurity: temperature ratio χ(a) and the impurity rheology.
+
+    Args:
+        a: reduced shear rate of the gas (>= 0; broadcasts with the other arguments).
+        alpha: gas–gas restitution α in (0, 1].
+        alpha12: impurity–gas restitution α₁₂ in (0, 1] (default: alpha).
+        mass_ratio: μ = m₁/m₂ > 0.
+        size_ratio: ω = d₁/d₂ > 0.
+        model: ``"gk"`` (default), ``"viscosity"``, a :class:`~jaxcouette.presets.CollisionModel`
+            or a :class:`~jaxcouette.presets.CustomModel` with your own laws β(χ), z₁(χ), τ(χ).
+        rule: quadrature accuracy; errors: ``"raise"`` or ``"nan"`` as in :func:`solve_gas`.
+
+    Returns:
+        :class:`ImpuritySolution` (with the gas state in ``.gas``). χ and every output are
+        differentiable in a, alpha, alpha12, mass_ratio and size_ratio (implicit-function rule
+        nested with the γ(a) root: exact to root tolerance, any order); works under jit/vmap.
+
+    NaN policy under ``jit``/``vmap``: invalid parameters, a < a_c, or no admissible root give NaN
+    and ``converged = False``.
+    """
+    if errors not in ("raise", "nan"):
+        raise ValueError(f"errors must be 'raise' or 'nan', got {errors!r}")
+    m = get_model(model)
+    alpha12 = alpha if alpha12 is None else alpha12
+    check_float64(a, alpha, alpha12, mass_ratio, size_ratio, names=("a", "alpha", "alpha12", "mass_ratio", "size_ratio"))
+    concrete = is_concrete(a, alpha, alpha12, mass_ratio, size_ratio)
+    if concrete and errors == "raise":
+        check_range("a", a, 0.0, None)
+        check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
+        check_range("alpha12", alpha12, 0.0, 1.0, lo_open=True)
+        check_range("mass_ratio", mass_ratio, 0.0, None, lo_open=True)
+        check_range("size_ratio", size_ratio, 0.0, None, lo_open=True)
+    alpha_a = jnp.asarray(alpha, dtype=float)
+    gas_z = jnp.where((alpha_a > 0) & (alpha_a <= 1), m.z(alpha_a), jnp.nan)
+    sol = _solve_impurity_core(a, alpha, alpha12, mass_ratio, size_ratio, gas_z, m, get_rule(rule))
+    if concrete and errors == "raise":
+        gconv = np.asarray(sol.gas.converged)
+        if not np.all(gconv):
+            i = np.unravel_index(np.argmin(gconv), gconv.shape) if gconv.shape else ()
+            av, ac = float(np.asarray(sol.gas.a)[i]), float(np.asarray(sol.gas.a_c)[i])
+            raise ValueError(
+                f"no Couette solution for the gas: a = {av:.6g} is below the critical shear rate a_c = {ac:.6g}; "
+                "pass errors='nan' to get NaN instead"
+            )
+        conv = np.asarray(sol.converged)
+        if not np.all(conv):
+            i = np.unravel_index(np.argmin(conv), conv.shape) if conv.shape else ()
+            raise ValueError(
+                f"no admissible temperature ratio chi in [{_CHI_MIN}, {_CHI_MAX}] at a = "
+                f"{float(np.broadcast_to(np.asarray(sol.gas.a), conv.shape)[i]):.6g}; pass errors='nan' to get NaN instead"
+            )
+    return sol
