@@ -58,6 +58,9 @@ _SERIES = {
     "Phi2": np.array([_dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
     "Psi2": np.array([(k + 1) * _dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
     "Psi4": np.array([(k + 1) * _dfact(2 * k + 3) for k in range(N_SERIES)])[::-1].copy(),
+    # A - 1 and Phi2 - 1 without the constant term (divided by x = -psi): no cancellation as psi -> 0
+    "Am1": np.array([_dfact(2 * k + 1) for k in range(N_SERIES - 1)])[::-1].copy(),
+    "Phi2m1": np.array([_dfact(2 * k + 3) for k in range(N_SERIES - 1)])[::-1].copy(),
 }
 
 
@@ -91,7 +94,9 @@ def _A_closed_jvp(primals, tangents):
 def gaussian_averages(psi, which=("A",)):
     """Evaluate the requested averages among ``"A", "Phi2", "Psi2", "Psi4"`` at ``psi`` (any real).
 
-    Returns a tuple in the order of ``which``. Exact at ``psi = 0`` (1, 1, 1, 3).
+    ``"Am1"`` and ``"Phi2m1"`` give A − 1 and Φ₂ − 1 to full relative accuracy as ψ → 0 (the
+    integrands of the F functions). Returns a tuple in the order of ``which``. Exact at ``psi = 0``
+    (1, 1, 1, 3; 0, 0).
     """
     psi = jnp.asarray(psi)
     small = jnp.abs(psi) < PSI_SWITCH
@@ -105,6 +110,10 @@ def gaussian_averages(psi, which=("A",)):
         if name not in closed:
             if name == "A":
                 closed[name] = A_cf
+            elif name == "Am1":
+                closed[name] = A_cf - 1.0
+            elif name == "Phi2m1":
+                closed[name] = 2.0 * t * (1.0 - A_cf) - 1.0
             elif name == "Phi2":
                 closed[name] = 2.0 * t * (1.0 - A_cf)
             elif name == "Psi2":
@@ -116,7 +125,13 @@ def gaussian_averages(psi, which=("A",)):
         return closed[name]
 
     x = -psi_ser
-    return tuple(jnp.where(small, _horner(_SERIES[n], x), cf(n)) for n in which)
+
+    def series(name):
+        if name in ("Am1", "Phi2m1"):
+            return x * _horner(_SERIES[name], x)
+        return _horner(_SERIES[name], x)
+
+    return tuple(jnp.where(small, series(n), cf(n)) for n in which)
 
 
 def A_fn(psi):

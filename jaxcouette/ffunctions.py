@@ -79,15 +79,15 @@ def f_moments(y, z, ms0=(), ms1=(), *, rule="default", imag=False):
     w = x / b
     sig = sigma_kernel(w, z[..., None])
     psi = y[..., None] * sig**2
-    names = (("A",) if ms0 else ()) + (("Phi2",) if ms1 else ())
+    names = (("Am1",) if ms0 else ()) + (("Phi2m1",) if ms1 else ())
     vals = dict(zip(names, gaussian_averages(psi, names)))
     out = []
-    for ms, name in ((ms0, "A"), (ms1, "Phi2")):
+    for ms, name in ((ms0, "Am1"), (ms1, "Phi2m1")):
         if not ms:
             out.append(None)
             continue
         xm = np.stack([np.asarray(x_np) ** m for m in ms for x_np in [rule.nodes()[0]]])  # (M, N)
-        integ = jnp.einsum("...n,mn->...m", (vals[name] - 1.0) * W, jnp.asarray(xm))
+        integ = jnp.einsum("...n,mn->...m", vals[name] * W, jnp.asarray(xm))
         scale = b ** (-(jnp.asarray(ms, dtype=float) + 1.0))
         out.append(integ * scale)
     if imag:

@@ -41,6 +41,7 @@ from ._validate import check_finite, check_range
 from .ffunctions import f_moments, heat_flux_integrals
 from .presets import get_model
 from .quadrature import get_rule
+from ._batching import bucketed, chunked
 from .roots import golden_min, implicit_root, newton_bisect
 
 __all__ = [
@@ -264,7 +265,12 @@ def _solve_gas_core(a, z, rule):
     # at fixed z pays for it once. It only bounds the bracket (no derivative flows through it).
     z0_ok = (z0 >= 0) & jnp.isfinite(z0)
     gc, a2c = jax.lax.stop_gradient(_critical(jnp.where(z0_ok, z0, 0.25), rule))
-    a, z, gc, a2c = jnp.broadcast_arrays(a, z0, gc, a2c)
+    return chunked(functools.partial(_gas_block, rule=rule), (a, z0, gc, a2c))
+
+
+def _gas_block(a, z, gc, a2c, rule):
+    """Elementwise gas solve for given (a, z) and the precomputed critical point (γ_c, a_c²)."""
+    a_in, z_in = a, z
     valid = (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
     a = jnp.where(valid, a, jnp.nan)
     z = jnp.where(valid, z, jnp.nan)
@@ -273,13 +279,17 @@ def _solve_gas_core(a, z, rule):
     solve = functools.partial(_gamma_solve, rule=rule)
     residual = functools.partial(_gamma_residual, rule=rule)
     gamma = implicit_root(residual, solve, (a_safe, z_safe, gc, a2c))
-    gamma = jnp.where(valid, gamma, jnp.nan)
+    # invalid entries: NaN values *and* NaN derivatives; `poison` is 0 where valid (exact zero
+    # value and tangent there) and NaN elsewhere
+    poison = jnp.where(valid, 0.0, jnp.nan)
+    gamma = jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
     g_safe = jnp.where(jnp.isfinite(gamma), gamma, 0.0)
     rh = gas_rheology(g_safe, a_safe, z_safe, rule=rule)
     ok = jnp.isfinite(gamma)
     # trace condition Λ = 1 at the root (|Λ - 1| ~ rounding; 1e-12 leaves room for large a)
     converged = ok & (jnp.abs(rh["trace_residual"]) <= 1e-12 * jnp.maximum(1.0, a_safe**2))
-    nanify = lambda v: jnp.where(ok, v, jnp.nan)
+    poison = jnp.where(ok, 0.0, jnp.nan) * gamma  # NaN (value and tangent) where not ok
+    nanify = lambda v: jnp.where(ok, v, 0.0) + poison
     F00 = rh["F00"]
     amb = jnp.where(g_safe < 0, rh["imag"] / jnp.abs(jnp.where(F00 == 0, 1.0, F00)), 0.0)
     return GasSolution(
@@ -350,7 +360,10 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
             zz = resolve_z(alpha, z, model) if not concrete else _resolve_z_nan(alpha, z, model)
         except ValueError:
             raise
-    sol = _solve_gas_core(a, zz, get_rule(rule))
+    if concrete:
+        sol = bucketed(_solve_gas_core, (a, zz), get_rule(rule))
+    else:
+        sol = _solve_gas_core(a, zz, get_rule(rule))
     if concrete and errors == "raise":
         conv = np.asarray(sol.converged)
         if not np.all(conv):

@@ -41,11 +41,13 @@ from .ffunctions import f_moments
 from .gas import GasSolution, _solve_gas_core, gas_rheology
 from .presets import CollisionModel, CustomModel, get_model
 from .quadrature import get_rule
+from ._batching import bucketed, chunked
 from .roots import implicit_root, newton_bisect
 
 __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
 
-_CHI_MIN, _CHI_MAX = 1e-3, 1e3
+# log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
+_CHI_SPAN = 1e4
 
 
 class ImpuritySolution(NamedTuple):
@@ -102,15 +104,15 @@ def impurity_residual(chi, a, gamma, *, alpha, alpha12=None, mass_ratio, size_ra
 
 
 def _chi_bounds(params, model):
-    """log-χ search interval: [log 1e-3, log 1e3], raised above the admissibility pole β + z₁ = 0."""
+    """log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)], raised above the pole β + z₁ = 0."""
     a, gamma, alpha, alpha12, mu, omega = params
 
     def adm(u):
         beta, z1, _ = model.rates(jnp.exp(u), alpha=alpha, alpha12=alpha12, mu=mu, omega=omega)
         return beta + z1
 
-    u_lo0 = jnp.full_like(a, np.log(_CHI_MIN))
-    u_hi = jnp.full_like(a, np.log(_CHI_MAX))
+    u_lo0 = jnp.log(_CHI_SPAN**-1 * jnp.minimum(1.0, mu))
+    u_hi = jnp.log(_CHI_SPAN * jnp.maximum(1.0, mu))
     pole = adm(u_lo0) <= 0
     # zero-width bracket (immediate stop) when there is no pole
     u_pole = newton_bisect(adm, u_lo0, jnp.where(pole, u_hi, u_lo0), 0.5 * (u_lo0 + u_hi), max_iter=80)
@@ -131,7 +133,7 @@ def _chi_solve(params, model, rule):
 
     1. χ₀ from the F-free equation R₀(χ) = χ/τ − 1/(1+z̃) − (2/3)ã²/(1+z̃)³ (R at γ̃ = 0, exact at
        threshold; a cheap 64-point scan + Newton).
-    2. R on χ₀·e^{±(0.03, 0.1, 0.3, 1, 3, 14)} (clipped to the interval, so the ends are always
+    2. R on χ₀·e^{±(0.05, 0.2, 0.6, 2, 6, 40)} (clipped to the interval, so the ends are always
        included): first − → + sign change, then Newton–bisection started at the secant point.
     """
     a, gamma, alpha, alpha12, mu, omega = params
@@ -152,7 +154,7 @@ def _chi_solve(params, model, rule):
     u0 = jnp.where(found0, u0, 0.0)
 
     f = lambda u: _residual_core(jnp.exp(u), params, model, rule)
-    offs = np.array([-14.0, -3.0, -1.0, -0.3, -0.1, -0.03, 0.0, 0.03, 0.1, 0.3, 1.0, 3.0, 14.0])
+    offs = np.array([-40.0, -6.0, -2.0, -0.6, -0.2, -0.05, 0.0, 0.05, 0.2, 0.6, 2.0, 6.0, 40.0])
     loc = jnp.clip(u0[..., None] + jnp.asarray(offs), u_lo[..., None], u_hi[..., None])
     p_b = lambda grid: tuple(jnp.broadcast_to(p[..., None], grid.shape) for p in params)
     lo, hi, flo, fhi, found = _first_sign_change(loc, _residual_core(jnp.exp(loc), p_b(loc), model, rule))
@@ -169,9 +171,13 @@ def _chi_residual(chi, params, model, rule):
 @functools.partial(jax.jit, static_argnums=(6, 7))
 def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, model, rule):
     gas = _solve_gas_core(a, gas_z, rule)
-    a, alpha, alpha12, mu, omega, gamma = jnp.broadcast_arrays(
-        *(jnp.asarray(v, dtype=float) for v in (a, alpha, alpha12, mu, omega, gas.gamma))
-    )
+    block = functools.partial(_impurity_block, model=model, rule=rule)
+    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.converged))
+    return ImpuritySolution(**imp, gas=gas)
+
+
+def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_converged, model, rule):
+    """Elementwise χ solve and impurity rheology at a given gas state (a, γ)."""
     valid = (
         jnp.isfinite(gamma) & (alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
         & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12)
@@ -182,16 +188,20 @@ def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, model, rule):
     residual = functools.partial(_chi_residual, model=model, rule=rule)
     chi = implicit_root(residual, solve, params)
     ok = valid & jnp.isfinite(chi)
+    # not ok: NaN values and NaN tangents (poison is exactly 0 where ok)
+    poison = jnp.where(ok, 0.0, jnp.nan) * (gamma + alpha12 + mu + omega)
+    chi = jnp.where(ok, chi, 0.0) + poison
     chi_s = jnp.where(ok, chi, 1.0)
     beta, z1, tau, at, zt, gt = _mapped(chi_s, *params, model)
     zt_s = jnp.where(zt > -2.0 / 3.0, zt, 0.0)
     rh = gas_rheology(gt, at, zt_s, rule=rule)
     r = tau / chi_s
-    res = r * 0 + _residual_core(chi_s, params, model, rule)
-    converged = ok & gas.converged & (jnp.abs(res) <= 1e-12)
-    nan = lambda v: jnp.where(ok, v, jnp.nan)
-    return ImpuritySolution(
-        chi=nan(chi),
+    # trace condition Λ = Tr(P1)/(3 p1) (τ/χ) = χ/τ at the root, from the same F evaluation
+    res = (rh["Pxx"] + rh["Pyy"] + rh["Pzz"]) / 3.0 - chi_s / tau
+    converged = ok & gas_converged & (jnp.abs(res) <= 1e-12 * jnp.maximum(1.0, at**2))
+    nan = lambda v: jnp.where(ok, v, 0.0) + poison
+    return dict(
+        chi=chi,
         beta=nan(beta),
         z1=nan(z1),
         tau=nan(tau),
@@ -206,7 +216,6 @@ def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, model, rule):
         Pzz1=nan(r * rh["Pzz"]),
         kappa1=nan(tau * r * rh["kappa"] / beta),
         phi1=nan(tau * r * rh["phi"] / beta),
-        gas=gas,
         converged=converged,
     )
 
@@ -256,7 +265,11 @@ def solve_impurity(
         check_range("size_ratio", size_ratio, 0.0, None, lo_open=True)
     alpha_a = jnp.asarray(alpha, dtype=float)
     gas_z = jnp.where((alpha_a > 0) & (alpha_a <= 1), m.z(alpha_a), jnp.nan)
-    sol = _solve_impurity_core(a, alpha, alpha12, mass_ratio, size_ratio, gas_z, m, get_rule(rule))
+    args = (a, alpha, alpha12, mass_ratio, size_ratio, gas_z)
+    if concrete:
+        sol = bucketed(_solve_impurity_core, args, m, get_rule(rule))
+    else:
+        sol = _solve_impurity_core(*args, m, get_rule(rule))
     if concrete and errors == "raise":
         gconv = np.asarray(sol.gas.converged)
         if not np.all(gconv):
@@ -270,7 +283,7 @@ def solve_impurity(
         if not np.all(conv):
             i = np.unravel_index(np.argmin(conv), conv.shape) if conv.shape else ()
             raise ValueError(
-                f"no admissible temperature ratio chi in [{_CHI_MIN}, {_CHI_MAX}] at a = "
+                "no admissible temperature ratio chi in [1e-4 min(1, mass_ratio), 1e4 max(1, mass_ratio)] at a = "
                 f"{float(np.broadcast_to(np.asarray(sol.gas.a), conv.shape)[i]):.6g}; pass errors='nan' to get NaN instead"
             )
     return sol

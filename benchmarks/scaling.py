@@ -1,0 +1,186 @@
+"""Scaling of jaxcouette's gas solver: time vs batch size (1 ... 10^6) and vs quadrature level,
+and the memory peak at the largest batch.
+
+Each (level, batch size, layout) is measured in a fresh subprocess, so that the peak resident
+memory (VmHWM from /proc/self/status, falling back to ru_maxrss) belongs to that size alone.
+Two layouts are timed:
+
+* ``direct``: ``jax.jit(lambda a: solve_gas(a, alpha=0.5).gamma)`` on the whole array (one
+  vectorised Newton loop; its working set is batch x nodes doubles);
+* ``chunked``: the same on chunks of ``--chunk`` points through ``jax.lax.map`` (bounded memory).
+
+Usage::
+
+    python benchmarks/scaling.py            # batches 1..10^6, levels fast/default/precise
+    python benchmarks/scaling.py --quick    # batches 1..10^3, default level only
+    python benchmarks/scaling.py --out out/bench
+
+Writes ``scaling.csv`` and ``scaling.png`` into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+A_LO, A_MAX, ALPHA = 0.63, 2.5, 0.5
+
+
+def _peak_rss_mib():
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def worker(n, level, layout, chunk, repeats):
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxcouette as jc
+
+    rss0 = _peak_rss_mib()
+    g = lambda a: jc.solve_gas(a, alpha=ALPHA, rule=level, errors="nan").gamma
+    if layout == "direct" or n <= chunk:
+        f = jax.jit(g)
+    else:
+        def f_(a):
+            m = a.shape[0]
+            pad = (-m) % chunk
+            ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
+            return jax.lax.map(g, ap.reshape(-1, chunk)).reshape(-1)[:m]
+
+        f = jax.jit(f_)
+    a = jnp.asarray(np.random.default_rng(0).uniform(A_LO, A_MAX, n))
+    t0 = time.perf_counter()
+    lowered = f.lower(a)
+    compiled = lowered.compile()
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = compiled(a).block_until_ready()
+    t_first = time.perf_counter() - t0
+    best = t_first
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        compiled(a).block_until_ready()
+        best = min(best, time.perf_counter() - t0)
+    ok = float(np.mean(np.isfinite(np.asarray(out))))
+    return dict(n=n, level=level, layout=layout, chunk=chunk if layout == "chunked" else n, compile_s=t_compile,
+                time_s=best, per_point_s=best / n, peak_rss_mib=_peak_rss_mib(), rss_after_import_mib=rss0,
+                finite_fraction=ok)
+
+
+def run_one(n, level, layout, chunk, repeats, timeout):
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps([n, level, layout, chunk, repeats])]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return dict(n=n, level=level, layout=layout, error=f"timeout {timeout}s")
+    if p.returncode != 0:
+        return dict(n=n, level=level, layout=layout, error=p.stderr.strip().splitlines()[-1][:200] if p.stderr else
+                    f"rc={p.returncode}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--max-n", type=int, default=None, help="largest batch (default 10^6, quick 10^3)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="per-measurement timeout [s]")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+    if args.worker is not None:
+        print(json.dumps(worker(*json.loads(args.worker))))
+        return None
+    os.makedirs(args.out, exist_ok=True)
+    import jax
+
+    max_n = args.max_n or (10**3 if args.quick else 10**6)
+    sizes = [10**k for k in range(0, 7) if 10**k <= max_n]
+    levels = ["default"] if args.quick else ["fast", "default", "precise"]
+    print(f"# machine: platform={platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__} "
+          "(shared machine: other jobs may run concurrently)")
+    rows = []
+    plan = []
+    for level in levels:
+        for n in sizes:
+            # the direct layout at 10^6 needs ~batch*nodes*8 B per live temporary (GBs): chunked only
+            if n < 10**6 or args.quick:
+                plan.append((n, level, "direct"))
+            if n > args.chunk:
+                plan.append((n, level, "chunked"))
+    if not args.quick:
+        plan = [p for p in plan if p[1] == "default" or p[0] <= 10**4]  # other levels: up to 10^4
+    for n, level, layout in plan:
+        repeats = 3 if n <= 10**3 else (1 if n <= 10**5 else 0)
+        r = run_one(n, level, layout, args.chunk, repeats, args.timeout)
+        rows.append(r)
+        if "error" in r:
+            print(f"{level:8s} {layout:8s} n={n:>8d}: ERROR {r['error']}", flush=True)
+        else:
+            print(f"{level:8s} {layout:8s} n={n:>8d}: {r['time_s']:.4g} s ({r['per_point_s']:.3g} s/pt), compile "
+                  f"{r['compile_s']:.2f} s, peak RSS {r['peak_rss_mib']:.0f} MiB", flush=True)
+    keys = ["n", "level", "layout", "chunk", "compile_s", "time_s", "per_point_s", "peak_rss_mib",
+            "rss_after_import_mib", "finite_fraction", "error"]
+    with open(os.path.join(args.out, "scaling.csv"), "w", newline="") as fh:
+        fh.write(f"# platform={platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__}\n")
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    print()
+    print("| level | layout | batch | time [s] | s/point | compile [s] | peak RSS [MiB] |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['level']} | {r['layout']} | {r['n']:.0e} | {r['error']} | | | |")
+        else:
+            print(f"| {r['level']} | {r['layout']} | {r['n']:.0e} | {r['time_s']:.4g} | {r['per_point_s']:.3g} | "
+                  f"{r['compile_s']:.2f} | {r['peak_rss_mib']:.0f} |")
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        for level in levels:
+            for layout, ls in (("direct", "-"), ("chunked", "--")):
+                rs = [r for r in rows if r.get("level") == level and r.get("layout") == layout and "error" not in r]
+                if rs:
+                    ax[0].loglog([r["n"] for r in rs], [r["time_s"] for r in rs], "o" + ls, label=f"{level} {layout}")
+                    ax[1].semilogx([r["n"] for r in rs], [r["per_point_s"] * 1e6 for r in rs], "o" + ls,
+                                   label=f"{level} {layout}")
+        ns = [s for s in sizes]
+        ax[0].loglog(ns, [4e-4 * s for s in ns], "k:", lw=0.8, label="linear (0.4 ms/pt)")
+        ax[0].set_xlabel("batch size")
+        ax[0].set_ylabel("wall time [s]")
+        ax[1].set_xlabel("batch size")
+        ax[1].set_ylabel("time per point [µs]")
+        for x in ax:
+            x.grid(True, which="both", alpha=0.3)
+            x.legend(fontsize=7)
+        fig.suptitle(f"jaxcouette solve_gas scaling ({os.cpu_count()} CPU cores, shared machine)")
+        fig.tight_layout()
+        fig.savefig(os.path.join(args.out, "scaling.png"), dpi=120)
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,544 @@
+"""jaxcouette against the obvious SciPy script (quad + brentq), measured side by side in one run.
+
+What is compared (preset "gk", alpha = 0.5 so z = 0.25; impurity alpha12 = 0.5, mu = 2, omega = 1):
+
+* F_{0,m}: accuracy at a set of (y, z, m) points and time per evaluation;
+* gamma(a): time per point for batches of 10, 10^3, 10^5 shear rates drawn uniformly from
+  [1.02 a_c, 2.5] (both branches), accuracy against 30-digit mpmath on a subsample;
+* gradients d gamma/da and d gamma/d alpha: SciPy by central finite differences (2 extra solves per
+  parameter), jaxcouette by implicit differentiation (custom_jvp) through ``jax.vmap(jax.grad)``;
+* chi(a) (impurity temperature ratio), when ``jaxcouette.solve_impurity`` exists.
+
+SciPy reference ("careful researcher script"): the stable Gaussian average
+A = sqrt(pi) theta erfcx(theta) (psi > 0), 2 theta~ dawsn(theta~) (psi < 0), 25-term series for
+|psi| < 0.01; each F by ``quad`` on [0, 64] with points=[0.25, 1, 4, 16] plus ``quad`` on
+[64, inf), epsabs = 1e-14, epsrel = 1e-11; gamma by ``brentq`` on a^2(gamma) - a^2 (bracket
+[0, (a^2 - a_th^2)/3] doubled above a_th, [gamma_c, 0] below; gamma_c from
+``jaxcouette.critical_point``, computed once per z and not counted); chi by ``brentq`` on
+R(ln chi) over [ln 1e-3, ln 1e3] (THEORY §7.3).
+
+For the batches of 10^3 and 10^5 the SciPy side (pure Python loop, cost strictly linear in the
+batch) is timed on a random subsample and reported per point; the table says how many points.
+
+Usage::
+
+    python benchmarks/vs_scipy.py            # full sizes (about 15 min on 2 cores)
+    python benchmarks/vs_scipy.py --quick    # CI-sized run
+    python benchmarks/vs_scipy.py --out out/bench
+
+Writes ``vs_scipy.csv``, ``vs_scipy_accuracy.csv`` and ``vs_scipy.png`` into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import platform
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import mpmath as mp  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy import integrate, optimize, special  # noqa: E402
+
+import jaxcouette as jc  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+import mp_reference  # noqa: E402
+
+ALPHA = 0.5
+Z = (1.0 - ALPHA) / 2.0  # preset "gk"
+MU, OMEGA, ALPHA12 = 2.0, 1.0, 0.5
+A_MAX = 2.5
+
+# ============================================================================ SciPy reference
+_PSI_S = 0.01
+_NSER = 25
+
+
+def _dfact(n):
+    out = 1.0
+    while n > 1:
+        out *= n
+        n -= 2
+    return out
+
+
+_SER_A = [_dfact(2 * k - 1) for k in range(_NSER)][::-1]
+_SER_P = [_dfact(2 * k + 1) for k in range(_NSER)][::-1]
+_SQRT_PI = math.sqrt(math.pi)
+
+
+def sp_averages(psi):
+    """(A, Phi2) at psi: series for |psi| < 0.01, erfcx / Dawson closed forms otherwise."""
+    if abs(psi) < _PSI_S:
+        x = -psi
+        a = p = 0.0
+        for ca, cp in zip(_SER_A, _SER_P):
+            a = a * x + ca
+            p = p * x + cp
+        return a, p
+    if psi > 0:
+        th = 1.0 / math.sqrt(2.0 * psi)
+        A = _SQRT_PI * th * float(special.erfcx(th))
+    else:
+        th = 1.0 / math.sqrt(-2.0 * psi)
+        A = 2.0 * th * float(special.dawsn(th))
+    return A, (1.0 - A) / psi
+
+
+def _sigma(w, z):
+    return w if z == 0 else -(2.0 / z) * math.expm1(-0.5 * z * w)
+
+
+_QKW = dict(epsabs=1e-14, epsrel=1e-11, limit=200)
+
+
+def sp_F(k, m, y, z):
+    """F_{k,m}(y, z) by adaptive Gauss-Kronrod (scipy.integrate.quad)."""
+    if y == 0:
+        return 0.0
+    b = 1.0 + z
+
+    def g(w):
+        A, P = sp_averages(y * _sigma(w, z) ** 2)
+        return math.exp(-b * w) * w**m * ((A if k == 0 else P) - 1.0)
+
+    head = integrate.quad(g, 0.0, 64.0, points=[0.25, 1.0, 4.0, 16.0], **_QKW)[0]
+    tail = integrate.quad(g, 64.0, np.inf, **_QKW)[0]
+    return head + tail
+
+
+def sp_a2(g, z):
+    num = 3.0 * z / (1.0 + z) - 2.0 * sp_F(0, 0, g, z) - sp_F(1, 0, g, z)
+    den = 2.0 / (1.0 + z) ** 3 + sp_F(1, 2, g, z)
+    return num / den
+
+
+_GC_CACHE: dict = {}
+
+
+def _gamma_c(z):
+    if z not in _GC_CACHE:
+        gc, ac = jc.critical_point(z)
+        _GC_CACHE[z] = (float(gc), float(ac))
+    return _GC_CACHE[z]
+
+
+def sp_gamma(a, z=Z):
+    """gamma(a) by brentq on a^2(gamma) - a^2 (both branches)."""
+    a2 = a * a
+    ath2 = 1.5 * z * (1.0 + z) ** 2
+    f = lambda g: sp_a2(g, z) - a2
+    if a2 >= ath2:
+        hi = max((a2 - ath2) / 3.0, 1e-3)
+        for _ in range(60):
+            if f(hi) >= 0:
+                break
+            hi *= 2.0
+        lo = 0.0
+    else:
+        gc, ac = _gamma_c(z)
+        if a < ac:
+            return math.nan
+        lo, hi = gc, 0.0
+    if a2 == ath2:
+        return 0.0
+    return optimize.brentq(f, lo, hi, xtol=1e-17, rtol=1e-15, maxiter=200)
+
+
+def sp_gamma_grad(a, alpha=ALPHA, h_a=1e-6, h_al=1e-6):
+    """(d gamma/da, d gamma/d alpha) by central finite differences (4 extra solves)."""
+    z = lambda al: (1.0 - al) / 2.0
+    ga = (sp_gamma(a + h_a, z(alpha)) - sp_gamma(a - h_a, z(alpha))) / (2 * h_a)
+    gal = (sp_gamma(a, z(alpha + h_al)) - sp_gamma(a, z(alpha - h_al))) / (2 * h_al)
+    return ga, gal
+
+
+def _imp_rates(chi):
+    size = ((1.0 + OMEGA) / 2.0) ** 2
+    speed = math.sqrt((1.0 + chi / MU) / 2.0)
+    beta = (1.0 + ALPHA12) / (1.0 + ALPHA) * size * speed
+    z1 = (1.0 - ALPHA12**2) / (1.0 + ALPHA) * size * speed * (1.0 + MU / chi) / (1.0 + MU) ** 2
+    tau = ((1.0 + MU**2) * chi + 2.0 * MU) / (1.0 + MU) ** 2
+    return beta, z1, tau
+
+
+def _imp_residual(lchi, a, g, F):
+    chi = math.exp(lchi)
+    beta, z1, tau = _imp_rates(chi)
+    at, zt, gt = a / beta, z1 / beta, tau * g / (MU * beta**2)
+    lam = (
+        1.0 / (1.0 + zt)
+        + (2.0 / 3.0) * at**2 / (1.0 + zt) ** 3
+        + (2.0 * F(0, 0, gt, zt) + F(1, 0, gt, zt) + at**2 * F(1, 2, gt, zt)) / 3.0
+    )
+    return chi / tau - lam
+
+
+def sp_chi(a, z=Z):
+    """chi(a): gas gamma by brentq, then brentq on R(ln chi) over [ln 1e-3, ln 1e3]."""
+    g = sp_gamma(a, z)
+    if not math.isfinite(g):
+        return math.nan
+    r = lambda lc: _imp_residual(lc, a, g, sp_F)
+    return math.exp(optimize.brentq(r, math.log(1e-3), math.log(1e3), xtol=1e-15, rtol=1e-15))
+
+
+# ============================================================================ mpmath reference
+mp.mp.dps = mp_reference.DPS
+
+
+def mp_F(k, m, y, z):
+    """F_{k,m} at 30 digits as an mpf (same integrand and breakpoints as tests/mp_reference.F)."""
+    y = mp.mpf(y)
+    z = mp.mpf(z)
+    if y == 0:
+        return mp.mpf(0)
+    b = 1 + z
+
+    def sig(w):
+        return w if z == 0 else 2 / z * (1 - mp.exp(-z * w / 2))
+
+    def g(w):
+        psi = y * sig(w) ** 2
+        if psi == 0:
+            return mp.mpf(0)
+        if abs(psi) < mp.mpf("1e-5"):
+            c = (lambda j: mp.fac2(2 * j - 1)) if k == 0 else (lambda j: mp.fac2(2 * j + 1))
+            val = mp.fsum(c(j) * (-psi) ** j for j in range(14))
+        else:
+            A = mp_reference._A(psi)
+            val = A if k == 0 else (1 - A) / psi
+        return mp.exp(-b * w) * w**m * (val - 1)
+
+    pts = {mp.mpf(0), mp.mpf("0.25"), mp.mpf(1), mp.mpf(4), mp.mpf(16), mp.mpf(64)}
+    w0 = 1 / mp.sqrt(2 * abs(y))
+    for f in (0.1, 0.3, 1, 3, 10):
+        if w0 * f < 64:
+            pts.add(w0 * f)
+    return mp.quad(g, sorted(pts) + [mp.inf])
+
+
+def mp_a2(g, z):
+    g, z = mp.mpf(g), mp.mpf(z)
+    num = 3 * z / (1 + z) - 2 * mp_F(0, 0, g, z) - mp_F(1, 0, g, z)
+    return num / (2 / (1 + z) ** 3 + mp_F(1, 2, g, z))
+
+
+def mp_gamma(a, g0, z=Z):
+    a2 = mp.mpf(a) ** 2
+    g0 = mp.mpf(g0)
+    x1 = g0 * (1 + mp.mpf("1e-7")) + mp.mpf("1e-12")
+    return mp.findroot(lambda g: mp_a2(g, z) - a2, (g0, x1), solver="secant", tol=mp.mpf(10) ** -26)
+
+
+def mp_gamma_grad(a, g, z=Z, h=mp.mpf("1e-9")):
+    """Implicit-function derivatives at 30 digits: dg/da = 2a/a2_g, dg/dalpha = a2_z/(2 a2_g)."""
+    g, z = mp.mpf(g), mp.mpf(z)
+    a2g = (mp_a2(g + h, z) - mp_a2(g - h, z)) / (2 * h)
+    a2z = (mp_a2(g, z + h) - mp_a2(g, z - h)) / (2 * h)
+    return 2 * mp.mpf(a) / a2g, a2z / (2 * a2g)
+
+
+def mp_chi(a, g, chi0):
+    g = mp.mpf(g)
+    a = mp.mpf(a)
+
+    def r(lc):
+        chi = mp.exp(lc)
+        size = ((1 + mp.mpf(OMEGA)) / 2) ** 2
+        speed = mp.sqrt((1 + chi / MU) / 2)
+        beta = (1 + mp.mpf(ALPHA12)) / (1 + mp.mpf(ALPHA)) * size * speed
+        z1 = (1 - mp.mpf(ALPHA12) ** 2) / (1 + mp.mpf(ALPHA)) * size * speed * (1 + MU / chi) / (1 + MU) ** 2
+        tau = ((1 + mp.mpf(MU) ** 2) * chi + 2 * MU) / (1 + MU) ** 2
+        at, zt, gt = a / beta, z1 / beta, tau * g / (MU * beta**2)
+        lam = 1 / (1 + zt) + mp.mpf(2) / 3 * at**2 / (1 + zt) ** 3 + (
+            2 * mp_F(0, 0, gt, zt) + mp_F(1, 0, gt, zt) + at**2 * mp_F(1, 2, gt, zt)
+        ) / 3
+        return chi / tau - lam
+
+    l0 = mp.log(chi0)
+    return mp.exp(mp.findroot(r, (l0, l0 + mp.mpf("1e-7")), solver="secant", tol=mp.mpf(10) ** -26))
+
+
+# ============================================================================ jaxcouette side
+def _gamma_scalar(a, alpha):
+    return jc.solve_gas(a, alpha=alpha, errors="nan").gamma
+
+
+def make_jax_fns(chunk):
+    """jit(vmap(.)) of gamma and of its (a, alpha) gradient, mapped over chunks of ``chunk`` points.
+
+    ``lax.map`` over chunks bounds the working set and keeps the Newton loops of a chunk in lock
+    step only with each other (the while-loop of a vmapped batch runs until its slowest element
+    converges); see README_BENCH.md for the chunk-size scan.
+    """
+    vg = jax.vmap(_gamma_scalar, in_axes=(0, None))
+    vgrad = jax.vmap(jax.grad(_gamma_scalar, argnums=(0, 1)), in_axes=(0, None))
+
+    def chunked(fn):
+        def run(a, alpha):
+            n = a.shape[0]
+            if n <= chunk:
+                return fn(a, alpha)
+            pad = (-n) % chunk
+            ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
+            out = jax.lax.map(lambda c: fn(c, alpha), ap.reshape(-1, chunk))
+            return jax.tree_util.tree_map(lambda o: o.reshape(-1)[:n], out)
+
+        return jax.jit(run)
+
+    return chunked(vg), chunked(vgrad)
+
+
+def make_jax_chi(chunk):
+    solve_impurity = getattr(jc, "solve_impurity")
+
+    def chi_scalar(a, alpha):
+        return solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, errors="nan").chi
+
+    def chi_scalar_noerr(a, alpha):
+        return solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA).chi
+
+    v = jax.vmap(chi_scalar, in_axes=(0, None))
+    try:
+        jax.eval_shape(v, jnp.ones(2), ALPHA)
+    except TypeError:  # no errors= keyword
+        v = jax.vmap(chi_scalar_noerr, in_axes=(0, None))
+
+    def run(a, alpha):
+        n = a.shape[0]
+        if n <= chunk:
+            return v(a, alpha)
+        pad = (-n) % chunk
+        ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
+        return jax.lax.map(lambda c: v(c, alpha), ap.reshape(-1, chunk)).reshape(-1)[:n]
+
+    return jax.jit(run)
+
+
+def time_jax(fn, *args, repeats=3):
+    """(compile+first-run time minus steady time, steady time) of fn(*args)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return max(first - best, 0.0), best
+
+
+def time_py(fn, xs):
+    t0 = time.perf_counter()
+    out = [fn(float(x)) for x in xs]
+    return (time.perf_counter() - t0) / len(xs), out
+
+
+def relerr(x, ref):
+    x = np.asarray(x, dtype=float)
+    ref = np.asarray([float(r) for r in ref])
+    return float(np.max(np.abs(x - ref) / np.maximum(np.abs(ref), 1e-300)))
+
+
+# ============================================================================ main
+def machine_info():
+    return (
+        f"platform={platform.platform()}, python={platform.python_version()}, cpus={os.cpu_count()}, "
+        f"jax={jax.__version__}, backend={jax.default_backend()}, jaxcouette={jc.__version__}"
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="CI-sized run")
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--chunk", type=int, default=64, help="jaxcouette chunk size (lax.map)")
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    quick = args.quick
+    batches = [10, 1000] if quick else [10, 1000, 100_000]
+    n_sub = 4 if quick else 20  # SciPy subsample for batches > 10
+    n_sub_grad = 2 if quick else 6
+    n_mp = 2 if quick else 4
+    rng = np.random.default_rng(12345)
+    info = machine_info()
+    print("# machine:", info, "(shared machine: other jobs may run concurrently)")
+    gc, ac = (float(v) for v in jc.critical_point(Z))
+    a_lo = 1.02 * ac
+    print(f"# gk, alpha={ALPHA}, z={Z}, a_th={math.sqrt(1.5 * Z * (1 + Z) ** 2):.6f}, a_c={ac:.6f}, gamma_c={gc:.6f}")
+    print(f"# shear rates uniform in [{a_lo:.4f}, {A_MAX}]; jaxcouette chunk={args.chunk}")
+
+    rows = []  # table rows
+    acc_rows = []
+
+    # ---------------------------------------------------------------- F_{0,m} accuracy and speed
+    fpts = [(0.01, 0.25, 0), (0.1, 0.0, 2), (1.0, 0.5, 4), (10.0, 0.05, 1), (-0.05, 0.25, 2), (-0.02, 0.25, 0)]
+    if quick:
+        fpts = fpts[::2]
+    mp_vals = [mp_reference.F(0, m, y, z) for (y, z, m) in fpts]
+    sp_vals = [sp_F(0, m, y, z) for (y, z, m) in fpts]
+    jx_vals = [float(jc.F0m(y, z, m)) for (y, z, m) in fpts]
+    for (y, z, m), r, s, j in zip(fpts, mp_vals, sp_vals, jx_vals):
+        acc_rows.append(dict(quantity="F0m", point=f"y={y},z={z},m={m}", mpmath=repr(r),
+                             scipy_relerr=abs(s - r) / abs(r), jax_relerr=abs(j - r) / abs(r)))
+    e_sp_F = max(r["scipy_relerr"] for r in acc_rows)
+    e_jx_F = max(r["jax_relerr"] for r in acc_rows)
+    ys = rng.uniform(-0.05, 2.0, 200)
+    t_sp_F, _ = time_py(lambda y: sp_F(0, 0, y, Z), ys[: (20 if quick else 100)])
+    for n in batches:
+        yv = jnp.asarray(rng.uniform(-0.05, 2.0, n))
+        f = jax.jit(lambda y: jc.ffunctions.f_moments(y, jnp.full_like(y, Z), (0,), ())[0][..., 0])
+        if n > 20_000:  # bound memory: (n, 128) intermediates
+            f = jax.jit(lambda y: jax.lax.map(
+                lambda c: jc.ffunctions.f_moments(c, jnp.full_like(c, Z), (0,), ())[0][..., 0],
+                y.reshape(-1, 1000)).reshape(-1))
+        comp, t = time_jax(f, yv)
+        rows.append(dict(quantity="F00", batch=n, jax_per_point=t / n, jax_compile=comp, scipy_per_point=t_sp_F,
+                         scipy_points_timed=len(ys[: (20 if quick else 100)]), ratio=t_sp_F / (t / n),
+                         jax_relerr=e_jx_F, scipy_relerr=e_sp_F))
+        print(f"F00 n={n}: jax {t / n:.3g} s/pt (compile {comp:.2f} s), scipy {t_sp_F:.3g} s/pt, ratio {t_sp_F / (t / n):.0f}",
+              flush=True)
+
+    # ---------------------------------------------------------------- gamma(a) forward + gradient
+    fwd, grad = make_jax_fns(args.chunk)
+    mp_done = None
+    for n in batches:
+        a_np = rng.uniform(a_lo, A_MAX, n)
+        a = jnp.asarray(a_np)
+        c_f, t_f = time_jax(fwd, a, ALPHA, repeats=3 if n < 10**5 else 1)
+        c_g, t_g = time_jax(grad, a, ALPHA, repeats=3 if n < 10**5 else 1)
+        g_jax = np.asarray(fwd(a, ALPHA))
+        ga_jax, gal_jax = (np.asarray(v) for v in grad(a, ALPHA))
+        sub = np.arange(n) if n <= 10 else rng.choice(n, n_sub, replace=False)
+        t_sp, g_sp = time_py(sp_gamma, a_np[sub])
+        subg = sub[:n_sub_grad]
+        t_spg, gg_sp = time_py(sp_gamma_grad, a_np[subg])
+        # accuracy against mpmath (on the first batch's subsample only: same distribution)
+        if mp_done is None:
+            idx = sub[:n_mp]
+            g_mp = [mp_gamma(a_np[i], g_sp[k]) for k, i in enumerate(idx)]
+            d_mp = [mp_gamma_grad(a_np[i], g_mp[k]) for k, i in enumerate(idx)]
+            e_sp_g = relerr([g_sp[k] for k in range(len(idx))], g_mp)
+            e_jx_g = relerr(g_jax[idx], g_mp)
+            gsp_idx = [sp_gamma_grad(float(a_np[i])) for i in idx]
+            e_sp_d = max(relerr([d[0] for d in gsp_idx], [d[0] for d in d_mp]),
+                         relerr([d[1] for d in gsp_idx], [d[1] for d in d_mp]))
+            e_jx_d = max(relerr(ga_jax[idx], [d[0] for d in d_mp]), relerr(gal_jax[idx], [d[1] for d in d_mp]))
+            for k, i in enumerate(idx):
+                acc_rows.append(dict(quantity="gamma", point=f"a={a_np[i]!r}", mpmath=mp.nstr(g_mp[k], 20),
+                                     scipy_relerr=abs(g_sp[k] - float(g_mp[k])) / abs(float(g_mp[k])),
+                                     jax_relerr=abs(g_jax[i] - float(g_mp[k])) / abs(float(g_mp[k]))))
+                for j, nm in enumerate(("dgamma/da", "dgamma/dalpha")):
+                    r = float(d_mp[k][j])
+                    acc_rows.append(dict(quantity=nm, point=f"a={a_np[i]!r}", mpmath=mp.nstr(d_mp[k][j], 20),
+                                         scipy_relerr=abs(gsp_idx[k][j] - r) / abs(r),
+                                         jax_relerr=abs((ga_jax, gal_jax)[j][i] - r) / abs(r)))
+            mp_done = (e_sp_g, e_jx_g, e_sp_d, e_jx_d)
+            print(f"  accuracy vs mpmath ({len(idx)} pts): gamma scipy {e_sp_g:.2g} jax {e_jx_g:.2g}; "
+                  f"grad scipy-FD {e_sp_d:.2g} jax {e_jx_d:.2g}", flush=True)
+        e_sp_g, e_jx_g, e_sp_d, e_jx_d = mp_done
+        # sanity: jax agrees with scipy on the whole timed subsample
+        agree = relerr(g_jax[sub], g_sp)
+        rows.append(dict(quantity="gamma", batch=n, jax_per_point=t_f / n, jax_compile=c_f, scipy_per_point=t_sp,
+                         scipy_points_timed=len(sub), ratio=t_sp / (t_f / n), jax_relerr=e_jx_g,
+                         scipy_relerr=e_sp_g, jax_vs_scipy_maxrel=agree))
+        rows.append(dict(quantity="grad(a,alpha)", batch=n, jax_per_point=t_g / n, jax_compile=c_g,
+                         scipy_per_point=t_spg, scipy_points_timed=len(subg), ratio=t_spg / (t_g / n),
+                         jax_relerr=e_jx_d, scipy_relerr=e_sp_d, grad_over_forward=t_g / t_f))
+        print(f"gamma n={n}: jax {t_f / n:.3g} s/pt (compile {c_f:.1f} s), scipy {t_sp:.3g} s/pt "
+              f"[{len(sub)} pts], ratio {t_sp / (t_f / n):.0f}; jax-vs-scipy {agree:.2g}", flush=True)
+        print(f"grad  n={n}: jax {t_g / n:.3g} s/pt (compile {c_g:.1f} s, grad/fwd {t_g / t_f:.2f}), "
+              f"scipy-FD {t_spg:.3g} s/pt [{len(subg)} pts], ratio {t_spg / (t_g / n):.0f}", flush=True)
+
+    # ---------------------------------------------------------------- chi(a) (impurity)
+    try:
+        chi_fn = make_jax_chi(args.chunk)
+        have_imp = True
+    except (ImportError, AttributeError) as exc:
+        print(f"# chi skipped: solve_impurity not available ({exc})")
+        have_imp = False
+    if have_imp:
+        n_sub_chi = 2 if quick else 6
+        chi_done = None
+        for n in batches:
+            a_np = rng.uniform(a_lo, A_MAX, n)
+            a = jnp.asarray(a_np)
+            c_c, t_c = time_jax(chi_fn, a, ALPHA, repeats=3 if n < 10**5 else 1)
+            chi_jax = np.asarray(chi_fn(a, ALPHA))
+            sub = np.arange(min(n, n_sub_chi)) if n <= 10 else rng.choice(n, n_sub_chi, replace=False)
+            t_sc, chi_sp = time_py(sp_chi, a_np[sub])
+            if chi_done is None:
+                i = sub[0]
+                g_mp = mp_gamma(a_np[i], sp_gamma(float(a_np[i])))
+                c_mp = mp_chi(a_np[i], g_mp, chi_sp[0])
+                e_sp_c = abs(chi_sp[0] - float(c_mp)) / float(c_mp)
+                e_jx_c = abs(chi_jax[i] - float(c_mp)) / float(c_mp)
+                acc_rows.append(dict(quantity="chi", point=f"a={a_np[i]!r}", mpmath=mp.nstr(c_mp, 20),
+                                     scipy_relerr=e_sp_c, jax_relerr=e_jx_c))
+                chi_done = (e_sp_c, e_jx_c)
+            e_sp_c, e_jx_c = chi_done
+            agree = relerr(chi_jax[sub], chi_sp)
+            rows.append(dict(quantity="chi", batch=n, jax_per_point=t_c / n, jax_compile=c_c, scipy_per_point=t_sc,
+                             scipy_points_timed=len(sub), ratio=t_sc / (t_c / n), jax_relerr=e_jx_c,
+                             scipy_relerr=e_sp_c, jax_vs_scipy_maxrel=agree))
+            print(f"chi   n={n}: jax {t_c / n:.3g} s/pt (compile {c_c:.1f} s), scipy {t_sc:.3g} s/pt "
+                  f"[{len(sub)} pts], ratio {t_sc / (t_c / n):.0f}; jax-vs-scipy {agree:.2g}", flush=True)
+
+    # ---------------------------------------------------------------- output
+    keys = ["quantity", "batch", "jax_per_point", "jax_compile", "scipy_per_point", "scipy_points_timed", "ratio",
+            "jax_relerr", "scipy_relerr", "jax_vs_scipy_maxrel", "grad_over_forward"]
+    with open(os.path.join(args.out, "vs_scipy.csv"), "w", newline="") as fh:
+        fh.write(f"# {info}\n")
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    with open(os.path.join(args.out, "vs_scipy_accuracy.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, ["quantity", "point", "mpmath", "scipy_relerr", "jax_relerr"])
+        w.writeheader()
+        w.writerows(acc_rows)
+
+    print()
+    print("| quantity | batch | jaxcouette s/pt | compile s | SciPy s/pt (pts timed) | ratio | rel. err jax | rel. err SciPy | grad/fwd |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        gf = r.get("grad_over_forward")
+        print(f"| {r['quantity']} | {r['batch']:.0e} | {r['jax_per_point']:.3g} | {r['jax_compile']:.1f} | "
+              f"{r['scipy_per_point']:.3g} ({r['scipy_points_timed']}) | {r['ratio']:.0f}× | {r['jax_relerr']:.1e} | "
+              f"{r['scipy_relerr']:.1e} | {'' if gf is None else f'{gf:.2f}'} |")
+
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for q, mk in (("gamma", "o"), ("grad(a,alpha)", "s"), ("chi", "^"), ("F00", "x")):
+            rs = [r for r in rows if r["quantity"] == q]
+            if not rs:
+                continue
+            b = [r["batch"] for r in rs]
+            (ln,) = ax.loglog(b, [r["jax_per_point"] for r in rs], mk + "-", label=f"jaxcouette {q}")
+            ax.loglog(b, [r["scipy_per_point"] for r in rs], mk + "--", color=ln.get_color(), label=f"SciPy {q}")
+        ax.set_xlabel("batch size")
+        ax.set_ylabel("time per point [s]")
+        ax.set_title(f"jaxcouette vs SciPy quad+brentq ({os.cpu_count()} CPU cores, shared)")
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(True, which="both", alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(os.path.join(args.out, "vs_scipy.png"), dpi=120)
+    return rows, acc_rows
+
+
+if __name__ == "__main__":
+    main()

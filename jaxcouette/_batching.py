@@ -1,0 +1,60 @@
+"""Blocked evaluation of elementwise solvers.
+
+A vectorised root finder runs its loop until the slowest element of the batch has converged, so
+a large batch pays the worst iteration count for every point (and streams large intermediates
+through memory). :func:`chunked` evaluates an elementwise function in blocks of ``chunk``
+points with ``lax.map``: each block stops on its own, intermediates stay cache-sized, and the
+result is identical to the unblocked call. Composes with jit, vmap and autodiff.
+"""
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+CHUNK = 64
+
+
+def chunked(fn, args, chunk=CHUNK):
+    """``fn(*args)`` for elementwise ``fn`` over the broadcast ``args``, in blocks of ``chunk``."""
+    args = jnp.broadcast_arrays(*(jnp.asarray(x) for x in args))
+    shape = args[0].shape
+    n = math.prod(shape)
+    if n <= chunk:
+        return fn(*args)
+    m = -(-n // chunk)
+    pad = m * chunk - n
+    flat = [jnp.ravel(x) for x in args]
+    if pad:
+        flat = [jnp.concatenate([x, jnp.broadcast_to(x[-1], (pad,))]) for x in flat]
+    out = lax.map(lambda blk: fn(*blk), tuple(x.reshape(m, chunk) for x in flat))
+    return jax.tree_util.tree_map(lambda y: y.reshape((m * chunk,) + y.shape[2:])[:n].reshape(shape + y.shape[2:]), out)
+
+
+def bucket_size(n: int) -> int:
+    """Padded batch length for ``n`` points: 8, 64, then 64·2^k (at most 2× waste)."""
+    if n <= 8:
+        return 8
+    if n <= CHUNK:
+        return CHUNK
+    m = -(-n // CHUNK)
+    return CHUNK * (1 << (m - 1).bit_length())
+
+
+def bucketed(core, arrays, *static):
+    """Call the jitted ``core(*arrays, *static)`` on concrete inputs padded to a bucket size.
+
+    Plain (non-traced) calls with different batch lengths then share a few compiled programs
+    instead of compiling one per length. The padding repeats the last point; outputs are cut
+    back and reshaped to the broadcast shape of ``arrays``.
+    """
+    arrays = [jnp.asarray(x, dtype=float) for x in arrays]
+    shape = jnp.broadcast_shapes(*(x.shape for x in arrays))
+    n = math.prod(shape)
+    nb = bucket_size(n)
+    flat = [jnp.broadcast_to(x, shape).ravel() for x in arrays]
+    flat = [jnp.concatenate([x, jnp.broadcast_to(x[-1], (nb - n,))]) if nb > n else x for x in flat]
+    out = core(*flat, *static)
+    return jax.tree_util.tree_map(lambda y: y[:n].reshape(shape + y.shape[1:]), out)

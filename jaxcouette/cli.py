@@ -1,0 +1,388 @@
+r"""``jaxcouette`` command-line interface.
+
+Subcommands::
+
+    jaxcouette figures --out DIR [--no-dsmc]      # seed paper Figs. 1(a,b), 2(a,b): PNG + CSV + JSON
+    jaxcouette sweep gas --alpha 0.5 --a-min 0.62 --a-max 2 --points 200 --out sweep.csv
+    jaxcouette sweep impurity --alpha 0.5 --mass-ratio 2 --out imp.csv
+    jaxcouette fit data.csv [--params alpha] [--out estimates.json]
+    jaxcouette simulate --alpha 0.5 --wall-speed 20 --length 5.657 --mass-ratio 2 --out run.json
+
+``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
+impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
+Errors in the arguments or from the library print one line ``jaxcouette: error: <message>`` on stderr
+and exit with status 2.  The CLI enables float64 (``jax_enable_x64``) itself.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import platform
+import sys
+import time
+
+import numpy as np
+
+PROG = "jaxcouette"
+
+
+class CLIError(Exception):
+    """An argument error (printed as one line, exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump; main() prints and returns 2
+        raise CLIError(message)
+
+
+def _versions():
+    import jax
+
+    import jaxcouette as jc
+
+    return dict(jaxcouette=jc.__version__, jax=jax.__version__, numpy=np.__version__,
+                python=platform.python_version(), machine=platform.platform())
+
+
+def _floats(text):
+    try:
+        vals = [float(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or a comma-separated list, got {text!r}")
+    if not vals:
+        raise argparse.ArgumentTypeError("empty list")
+    return vals
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _jsonable(x):
+    """Convert results (dicts, namedtuples, dataclasses, arrays) into JSON-able objects."""
+    import dataclasses
+
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if hasattr(x, "_asdict"):
+        return _jsonable(x._asdict())
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return _jsonable(dataclasses.asdict(x))
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (str, bool, int)) or x is None:
+        return x
+    if isinstance(x, float):
+        return x if math.isfinite(x) else str(x)
+    try:
+        a = np.asarray(x)
+    except Exception:
+        return str(x)
+    if a.dtype.kind in "fc" and a.ndim == 0:
+        return _jsonable(float(a))
+    if a.dtype.kind in "iub" and a.ndim == 0:
+        return a.item()
+    if a.dtype.kind in "fiub":
+        return [_jsonable(v) for v in a.tolist()]
+    return str(x)
+
+
+# -------------------------------------------------------------------------------- figures
+def cmd_figures(args):
+    from . import figures
+
+    if args.points < 10:
+        raise CLIError("--points must be >= 10")
+    figures.make_figures(args.out, dsmc=not args.no_dsmc, particles=args.particles, steps=args.steps,
+                         key=args.key, points=args.points, a_max=args.a_max,
+                         cache=args.cache or figures.CACHE_FILE, progress=True)
+    if args.save_cache:
+        if args.no_dsmc:
+            raise CLIError("--save-cache needs a DSMC run (drop --no-dsmc)")
+        import csv
+
+        with open(pathlib.Path(args.out) / "dsmc.csv") as f:
+            pts = [{k: (float(v) if k not in ("particles", "steps", "key") else int(v))
+                    for k, v in row.items()} for row in csv.DictReader(f)]
+        figures.save_cache(pts, args.save_cache, dict(
+            alpha=figures.ALPHA, model="gk", particles=args.particles, steps=args.steps, key=args.key,
+            runs=[list(r) for r in figures.DSMC_RUNS]))
+        print(f"[figures] wrote the DSMC cache {args.save_cache}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- sweep
+_GAS_COLS = ("gamma", "eta", "Pxx", "Pyy", "Pzz", "N", "M", "kappa", "phi", "ambiguity", "converged")
+_IMP_COLS = ("chi", "eta1", "N1", "M1", "Pxx1", "Pyy1", "Pzz1", "kappa1", "phi1")
+
+
+def cmd_sweep(args):
+    import jax
+    import jax.numpy as jnp
+
+    import jaxcouette as jc
+
+    imp = args.system == "impurity"
+    lists = {"alpha": args.alpha}
+    if imp:
+        if args.mass_ratio is None:
+            raise CLIError("sweep impurity needs --mass-ratio")
+        lists.update(mass_ratio=args.mass_ratio, alpha12=args.alpha12 or [None],
+                     size_ratio=args.size_ratio)
+    else:
+        for name in ("mass_ratio", "alpha12"):
+            if getattr(args, name) is not None:
+                raise CLIError(f"--{name.replace('_', '-')} applies to 'sweep impurity' only")
+    multi = [k for k, v in lists.items() if len(v) > 1]
+    if len(multi) > 1:
+        raise CLIError(f"only one parameter may take several values, got {', '.join(multi)}")
+    if args.points < 2:
+        raise CLIError("--points must be >= 2")
+    scan = multi[0] if multi else None
+    combos = []
+    for v in lists[scan] if scan else [None]:
+        c = {k: vals[0] for k, vals in lists.items()}
+        if scan:
+            c[scan] = v
+        combos.append(c)
+
+    out = pathlib.Path(args.out)
+    if out.suffix.lower() != ".csv":
+        out = out.with_suffix(".csv") if out.suffix else out / "sweep.csv"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    param_cols = list(lists)
+    cols = param_cols + ["a", "a2"] + list(_GAS_COLS) + (list(_IMP_COLS) if imp else [])
+    rows, info = [], []
+    t0 = time.perf_counter()
+    for i, c in enumerate(combos):
+        z = float(jc.zeta_over_nu(c["alpha"], args.model))
+        gc, ac = (float(v) for v in jc.critical_point(z))
+        ath = float(jc.threshold_shear(z))
+        a_min = ac * (1 + 1e-6) if args.a_min is None else args.a_min
+        a_max = args.a_max
+        if not a_max > a_min:
+            raise CLIError(f"--a-max ({a_max}) must exceed --a-min ({a_min:.6g})")
+        a = np.linspace(a_min, a_max, args.points)
+        label = ", ".join(f"{k} = {v:g}" for k, v in c.items() if v is not None)
+        print(f"[sweep {i + 1}/{len(combos)}] {args.system}: {label}; a_c = {ac:.6f}, a_th = {ath:.6f}; "
+              f"{args.points} shear rates in [{a_min:.6g}, {a_max:.6g}] ...", flush=True)
+        t1 = time.perf_counter()
+        if imp:
+            s = jc.solve_impurity(jnp.asarray(a), alpha=c["alpha"], alpha12=c["alpha12"],
+                                  mass_ratio=c["mass_ratio"], size_ratio=c["size_ratio"],
+                                  model=args.model)
+            s = jax.block_until_ready(s)
+            g = s.gas
+        else:
+            g = jax.block_until_ready(jc.solve_gas(jnp.asarray(a), z=z))
+            s = None
+        block = [np.full_like(a, np.nan if c[k] is None else c[k]) for k in param_cols] + [a, a**2]
+        block += [np.asarray(getattr(g, k), dtype=float) for k in _GAS_COLS]
+        if imp:
+            block += [np.asarray(getattr(s, k), dtype=float) for k in _IMP_COLS]
+            block[-len(_IMP_COLS) - 1] = np.asarray(s.converged, dtype=float)  # 'converged' column
+        rows.append(np.column_stack(block))
+        n_ok = int(np.sum(rows[-1][:, cols.index("converged")]))
+        print(f"[sweep {i + 1}/{len(combos)}]   done in {time.perf_counter() - t1:.2f} s, "
+              f"{n_ok}/{args.points} converged", flush=True)
+        info.append(dict(c, z=z, a_c=ac, a_th=ath, gamma_c=gc, a_min=a_min, a_max=a_max))
+    data = np.vstack(rows)
+    np.savetxt(out, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
+    meta = dict(system=args.system, model=args.model, points=args.points, scanned=scan,
+                parameters=info, columns=cols, seconds=time.perf_counter() - t0,
+                command=" ".join([PROG] + list(args.argv)), **_versions())
+    side = out.with_suffix(".json")
+    side.write_text(json.dumps(_jsonable(meta), indent=2))
+    print(f"wrote {out} ({data.shape[0]} rows) and {side}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------ fit
+def _read_csv(path):
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise CLIError(f"no such file: {path}")
+    arr = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+    if arr.dtype.names is None:
+        raise CLIError(f"{path}: expected a CSV file with a header line")
+    arr = np.atleast_1d(arr)
+    data = {n.strip(): np.asarray(arr[n], dtype=float) for n in arr.dtype.names}
+    for need in ("a",):
+        if need not in data:
+            raise CLIError(f"{path}: missing column '{need}' (have {', '.join(data)})")
+    if "gamma" not in data and "chi" not in data:
+        raise CLIError(f"{path}: need a 'gamma' and/or 'chi' column")
+    return data
+
+
+def cmd_fit(args):
+    data = _read_csv(args.data)
+    try:
+        from .fit import fit_restitution
+    except ImportError as e:
+        print(f"{PROG}: error: fitting is unavailable: jaxcouette.fit.fit_restitution could not be "
+              f"imported ({e})", file=sys.stderr)
+        return 1
+    params = tuple(p.strip() for p in args.params.split(",") if p.strip())
+    fdata = {k: data[k] for k in ("a", "gamma", "gamma_err", "chi", "chi_err") if k in data}
+    for name in ("mass_ratio", "size_ratio"):  # scalars: flag, else a constant CSV column
+        v = getattr(args, name)
+        if v is None and name in data:
+            u = np.unique(data[name])
+            if len(u) != 1:
+                raise CLIError(f"column '{name}' must be constant (one impurity), got {u.tolist()}")
+            v = float(u[0])
+        if v is not None:
+            fdata[name] = v
+    kw = dict(params=params, model=args.model)
+    if args.alpha is not None:
+        kw["alpha"] = args.alpha
+    if args.alpha12 is not None:
+        kw["alpha12"] = args.alpha12
+    print(f"[fit] {len(data['a'])} points from {args.data}, columns {', '.join(data)}; "
+          f"fitting {', '.join(params)} ({args.model}) ...", flush=True)
+    t0 = time.perf_counter()
+    res = fit_restitution(fdata, **kw)
+    est = _jsonable(res)
+    print(f"[fit] done in {time.perf_counter() - t0:.2f} s")
+    if isinstance(est, dict):
+        for k, v in est.items():
+            print(f"  {k} = {v}")
+    else:
+        print(f"  {est}")
+    if args.out:
+        meta = dict(data=str(args.data), params=list(params), model=args.model,
+                    mass_ratio=fdata.get("mass_ratio"), size_ratio=fdata.get("size_ratio"),
+                    alpha=args.alpha, alpha12=args.alpha12, result=est, **_versions())
+        pathlib.Path(args.out).write_text(json.dumps(meta, indent=2))
+        print(f"wrote {args.out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------- simulate
+def cmd_simulate(args):
+    from . import dsmc
+
+    length = args.length
+    if args.l_sim is not None:
+        if length is not None:
+            raise CLIError("give either --length (mean free paths) or --l-sim, not both")
+        length = args.l_sim / dsmc.MEAN_FREE_PATH
+    if length is None:
+        length = 8.0 / math.sqrt(2.0)
+    print(f"[simulate] Couette DSMC: alpha = {args.alpha:g}, U_w = {args.wall_speed:g}, "
+          f"length = {length:.4g} mfp (L_sim = {length * dsmc.MEAN_FREE_PATH:.4g}), "
+          f"{args.particles} particles, {args.steps} steps"
+          + (f", impurity mu = {args.mass_ratio:g}" if args.mass_ratio is not None else "") + " ...",
+          flush=True)
+    r = dsmc.run_couette(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+                         particles=args.particles, steps=args.steps, key=args.key,
+                         mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
+                         alpha12=args.alpha12, model=args.model, progress=True)
+    keys = ["a", "gamma", "eta", "N", "M", "Pyy"]
+    if args.mass_ratio is not None:
+        keys += ["chi", "eta1", "N1", "M1"]
+    for k in keys:
+        if k in r:
+            print(f"  {k:>6} = {float(r[k]): .5f} ± {float(r.get(k + '_err', float('nan'))):.5f}")
+    settings = dict(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+                    L_sim=length * dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
+                    key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
+                    alpha12=args.alpha12, model=args.model)
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(_jsonable(dict(settings=settings, results=r, **_versions())), indent=2))
+    print(f"wrote {out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- parser
+def build_parser():
+    p = _Parser(prog=PROG, description="Nonlinear Couette flow of a granular gas and a granular "
+                                       "impurity (BGK-type kinetic model): theory, DSMC, figures.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    f = sub.add_parser("figures", help="reproduce the seed paper's Figs. 1(a,b), 2(a,b)")
+    f.add_argument("--out", required=True, help="output directory")
+    f.add_argument("--no-dsmc", action="store_true", help="use the shipped cached DSMC data set")
+    f.add_argument("--particles", type=_positive_int, default=5000, help="DSMC particles per species")
+    f.add_argument("--steps", type=_positive_int, default=4000, help="DSMC steps per run")
+    f.add_argument("--key", type=int, default=0, help="DSMC random seed")
+    f.add_argument("--points", type=int, default=240, help="theory grid size")
+    f.add_argument("--a-max", type=float, default=1.5, help="largest shear rate a of the theory lines")
+    f.add_argument("--cache", default=None, help="cached DSMC JSON to use with --no-dsmc")
+    f.add_argument("--save-cache", default=None, metavar="JSON", help="also store the DSMC points here")
+    f.set_defaults(func=cmd_figures)
+
+    s = sub.add_parser("sweep", help="theory over a grid of shear rates a")
+    s.add_argument("system", choices=["gas", "impurity"])
+    s.add_argument("--alpha", type=_floats, default=[0.5], help="restitution α (or a comma list)")
+    s.add_argument("--mass-ratio", type=_floats, default=None, help="impurity μ = m1/m2 (or a list)")
+    s.add_argument("--alpha12", type=_floats, default=None, help="impurity α12 (default α; or a list)")
+    s.add_argument("--size-ratio", type=_floats, default=[1.0], help="impurity ω = d1/d2 (or a list)")
+    s.add_argument("--model", default="gk", choices=["gk", "viscosity"])
+    s.add_argument("--a-min", type=float, default=None, help="smallest a (default: just above a_c)")
+    s.add_argument("--a-max", type=float, default=2.0)
+    s.add_argument("--points", type=int, default=200)
+    s.add_argument("--out", default="sweep.csv", help="CSV path (a .json sidecar is written next to it)")
+    s.set_defaults(func=cmd_sweep)
+
+    t = sub.add_parser("fit", help="estimate restitution coefficient(s) from measured γ(a) [, χ(a)]")
+    t.add_argument("data", help="CSV with columns a,gamma[,gamma_err][,chi,chi_err]")
+    t.add_argument("--params", default="alpha", help="comma-separated parameters to fit (default alpha)")
+    t.add_argument("--model", default="gk", choices=["gk", "viscosity"])
+    t.add_argument("--mass-ratio", type=float, default=None, help="impurity μ (for χ data)")
+    t.add_argument("--size-ratio", type=float, default=None, help="impurity ω (for χ data)")
+    t.add_argument("--alpha", type=float, default=None, help="fixed gas α when it is not fitted")
+    t.add_argument("--alpha12", type=float, default=None, help="fixed α12 when it is not fitted")
+    t.add_argument("--out", default=None, help="write the estimates to this JSON")
+    t.set_defaults(func=cmd_fit)
+
+    m = sub.add_parser("simulate", help="one Couette DSMC run")
+    m.add_argument("--alpha", type=float, required=True)
+    m.add_argument("--wall-speed", type=float, required=True, help="relative wall speed U_w (T_w = 1)")
+    m.add_argument("--length", type=float, default=None,
+                   help="plate separation in mean free paths (default 8/√2 = run B2)")
+    m.add_argument("--l-sim", type=float, default=None, help="plate separation in simulation units")
+    m.add_argument("--particles", type=_positive_int, default=20_000)
+    m.add_argument("--steps", type=_positive_int, default=8000)
+    m.add_argument("--mass-ratio", type=float, default=None, help="impurity μ (no impurity if omitted)")
+    m.add_argument("--size-ratio", type=float, default=1.0)
+    m.add_argument("--alpha12", type=float, default=None)
+    m.add_argument("--model", default="gk", choices=["gk", "viscosity"])
+    m.add_argument("--key", type=int, default=0)
+    m.add_argument("--out", default="results.json")
+    m.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv=None):
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from ._config import PrecisionError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            raise CLIError("missing command (figures, sweep, fit, simulate); see 'jaxcouette --help'")
+        args.argv = argv
+        return args.func(args)
+    except (CLIError, ValueError, PrecisionError) as e:
+        msg = " ".join(str(e).split()) or type(e).__name__
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

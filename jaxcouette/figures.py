@@ -1,0 +1,297 @@
+r"""Reproduction of the seed paper's Figs. 1 and 2 (granular gas + impurity, α = α12 = 0.5, ω = 1).
+
+* Fig. 1(a): curvature γ vs a²;  Fig. 1(b): χ = T1/T2 vs a² for μ = m1/m2 = 2 and 0.5;
+* Fig. 2(a): η1* and N1 vs a² (μ = 2);  Fig. 2(b): M1 vs a² (μ = 2).
+
+Theory lines on both branches (γ > 0 for a > a_th, black; the γ < 0 continuation for a_c < a < a_th,
+blue), a_th and a_c marked; DSMC symbols with jackknife error bars, either from short runs made here
+(:func:`run_dsmc_points`) or from the cached data set shipped in ``jaxcouette/data/dsmc_cache.json``
+(:func:`load_cached_points`).  Used by ``jaxcouette figures`` (:mod:`jaxcouette.cli`).
+
+Float64 must be enabled by the caller (the CLI does it).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import pathlib
+import platform
+import time
+
+import numpy as np
+
+ALPHA = 0.5
+MASS_RATIOS = (2.0, 0.5)
+# (U_w, L_sim) of the DSMC runs: THEORY.md §9.5 runs D (γ < 0), A2 (near a_th), B2 (γ > 0)
+DSMC_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0))
+DSMC_KEYS = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
+CACHE_FILE = pathlib.Path(__file__).parent / "data" / "dsmc_cache.json"
+
+
+def _log(progress, msg):
+    if progress:
+        print(msg, flush=True)
+
+
+# ----------------------------------------------------------------------------------- theory
+def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=240, a_max=1.5):
+    """Theory on a grid a_c < a <= a_max (clustered near a_c, where γ(a) has a vertical tangent).
+
+    Returns a dict of numpy arrays: ``a, a2, gamma, branch`` (+1 for γ >= 0, −1 for the γ < 0
+    continuation) and ``chi_mu<μ>, eta1_mu<μ>, N1_mu<μ>, M1_mu<μ>`` for every mass ratio, plus the
+    scalars ``a_th, a_c, gamma_c, z``.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    import jaxcouette as jc
+    from jaxcouette.impurity import solve_impurity
+
+    z = float(jc.zeta_over_nu(alpha, model))
+    gc, ac = (float(v) for v in jc.critical_point(z))
+    ath = float(jc.threshold_shear(z))
+    if not a_max > ath:
+        raise ValueError(f"a_max = {a_max} must exceed a_th = {ath:.6g}")
+    # a - a_c ∝ s² near the turning point; include a_th exactly (the branch joint)
+    s = np.linspace(0.0, 1.0, int(points))
+    a = ac + (a_max - ac) * s**2
+    a[0] = ac * (1 + 1e-9)
+    a = np.unique(np.concatenate([a, [ath]]))
+    mus = np.asarray(mass_ratios, dtype=float)
+    solve = jax.jit(lambda a, mu: solve_impurity(a, alpha=alpha, mass_ratio=mu, model=model))
+    sol = jax.block_until_ready(solve(jnp.asarray(a)[:, None], jnp.asarray(mus)[None, :]))
+    gamma = np.asarray(sol.gas.gamma[:, 0], dtype=float)
+    out = {"a": a, "a2": a**2, "gamma": gamma, "branch": np.where(a >= ath, 1.0, -1.0),
+           "eta": np.asarray(sol.gas.eta[:, 0]), "N": np.asarray(sol.gas.N[:, 0]),
+           "M": np.asarray(sol.gas.M[:, 0])}
+    for j, mu in enumerate(mus):
+        for c in ("chi", "eta1", "N1", "M1"):
+            out[f"{c}_mu{mu:g}"] = np.asarray(getattr(sol, c)[:, j], dtype=float)
+    out["converged"] = np.asarray(jnp.all(sol.converged, axis=1), dtype=float)
+    out.update(a_th=ath, a_c=ac, gamma_c=gc, z=z)
+    return out
+
+
+# ------------------------------------------------------------------------------------- DSMC
+def run_dsmc_points(*, alpha=ALPHA, runs=DSMC_RUNS, mass_ratios=MASS_RATIOS, particles=5000,
+                    steps=4000, key=0, model="gk", progress=True):
+    """Short Couette DSMC runs (one per wall speed and mass ratio); returns a list of dicts."""
+    from jaxcouette import dsmc
+
+    points = []
+    n = len(runs) * len(mass_ratios)
+    i = 0
+    for uw, lsim in runs:
+        for mu in mass_ratios:
+            i += 1
+            _log(progress, f"[figures] DSMC {i}/{n}: U_w = {uw:g}, L_sim = {lsim:g}, mu = {mu:g}, "
+                           f"{particles} particles/species, {steps} steps ...")
+            t0 = time.perf_counter()
+            r = dsmc.run_couette(alpha=alpha, wall_speed=uw, length=lsim / math.sqrt(2.0),
+                                 particles=particles, steps=steps, key=key, mass_ratio=mu,
+                                 model=model, progress=False)
+            dt = time.perf_counter() - t0
+            p = {"U_w": float(uw), "L_sim": float(lsim), "mu": float(mu), "particles": int(particles),
+                 "steps": int(steps), "key": int(key), "seconds": dt}
+            for k in DSMC_KEYS:
+                p[k] = float(r[k])
+                p[k + "_err"] = float(r[k + "_err"])
+            points.append(p)
+            _log(progress, f"[figures]   a = {p['a']:.4f} ± {p['a_err']:.4f}, gamma = {p['gamma']:.4f} "
+                           f"± {p['gamma_err']:.4f}, chi = {p['chi']:.4f} ± {p['chi_err']:.4f} ({dt:.1f} s)")
+    return points
+
+
+def load_cached_points(path=CACHE_FILE):
+    """The shipped DSMC data set: (list of point dicts, settings dict)."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"cached DSMC data set not found: {path}")
+    d = json.loads(path.read_text())
+    return d["points"], d.get("settings", {})
+
+
+def save_cache(points, path, settings):
+    import jax
+
+    import jaxcouette as jc
+
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = dict(settings, jaxcouette=jc.__version__, jax=jax.__version__,
+                python=platform.python_version(), machine=platform.platform())
+    path.write_text(json.dumps({"settings": meta, "points": points}, indent=1))
+
+
+# ---------------------------------------------------------------------------------- output
+def write_theory_csv(th, path):
+    cols = [k for k, v in th.items() if isinstance(v, np.ndarray)]
+    data = np.column_stack([th[c] for c in cols])
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+
+
+def write_points_csv(points, path):
+    path = pathlib.Path(path)
+    if not points:
+        path.write_text("")
+        return
+    cols = list(points[0].keys())
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for p in points:
+            w.writerow(p)
+
+
+def _branch_plot(ax, th, y, ls, label):
+    a2, m = th["a2"], th["branch"] > 0
+    ax.plot(a2[m], y[m], ls, color="k", lw=1.6, label=label)
+    mm = ~m
+    # join the two branches at a_th
+    idx = np.concatenate([np.nonzero(mm)[0], [np.argmax(m)]])
+    ax.plot(a2[idx], y[idx], ls, color="tab:blue", lw=1.6)
+
+
+def _points(ax, pts, key, solid, label, color="k", marker="o"):
+    if not pts:
+        return
+    a = np.array([p["a"] for p in pts])
+    ae = np.array([p["a_err"] for p in pts])
+    y = np.array([p[key] for p in pts])
+    ye = np.array([p[key + "_err"] for p in pts])
+    ax.errorbar(a**2, y, xerr=2 * a * ae, yerr=ye, fmt=marker, ms=6, color=color, capsize=3,
+                mfc=color if solid else "white", mec=color, lw=1, label=label, zorder=5)
+
+
+def _mark_thresholds(ax, th):
+    ath2, ac2 = th["a_th"] ** 2, th["a_c"] ** 2
+    ax.axvline(ath2, color="gray", ls="--", lw=1)
+    ax.axvline(ac2, color="gray", ls=":", lw=1)
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi)
+    tr = ax.get_xaxis_transform()
+    kw = dict(color="dimgray", transform=tr, va="top", fontsize=11,
+              bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1))
+    ax.text(ath2, 0.97, r" $a_{\rm th}^2$", ha="left", **kw)
+    ax.text(ac2, 0.97, r"$a_c^2$ ", ha="right", **kw)
+
+
+def _panel(ax, name, th, pts):
+    """Draw one panel (name: '1a', '1b', '2a', '2b')."""
+    mu_pts = {mu: [p for p in pts if abs(p["mu"] - mu) < 1e-9] for mu in MASS_RATIOS}
+    if name == "1a":
+        _branch_plot(ax, th, th["gamma"], "-", "theory")
+        # the impurity is a tracer: runs with the same key share the gas, so plot each U_w once
+        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, "DSMC")
+        ax.axhline(0, color="gray", lw=0.6)
+        ax.set_ylabel(r"$\gamma$")
+        ax.set_title(r"(a) curvature parameter $\gamma$")
+        ax.legend(loc="lower right", fontsize=9)
+    elif name == "1b":
+        _branch_plot(ax, th, th["chi_mu2"], "-", r"theory, $\mu=2$")
+        _branch_plot(ax, th, th["chi_mu0.5"], "--", r"theory, $\mu=0.5$")
+        _points(ax, mu_pts[2.0], "chi", True, r"DSMC, $\mu=2$")
+        _points(ax, mu_pts[0.5], "chi", False, r"DSMC, $\mu=0.5$")
+        ax.set_ylabel(r"$\chi = T_1/T_2$")
+        ax.set_title(r"(b) temperature ratio $\chi$")
+        ax.legend(loc="center right", fontsize=9)
+    elif name == "2a":
+        _branch_plot(ax, th, th["eta1_mu2"], "-", r"$\eta_1^*$ theory")
+        _branch_plot(ax, th, th["N1_mu2"], "--", r"$N_1$ theory")
+        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ DSMC")
+        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ DSMC", marker="s")
+        ax.set_ylabel(r"$\eta_1^*$, $N_1$")
+        ax.set_title(r"(a) $\eta_1^*$ and $N_1$ ($\mu=2$)")
+        ax.legend(loc="center right", fontsize=9)
+    elif name == "2b":
+        _branch_plot(ax, th, th["M1_mu2"], "-", r"$M_1$ theory")
+        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ DSMC")
+        ax.axhline(0, color="gray", lw=0.6)
+        ax.set_ylabel(r"$M_1$")
+        ax.set_title(r"(b) $M_1$ ($\mu=2$)")
+        ax.legend(loc="lower right", fontsize=9)
+    ax.set_xlabel(r"$a^2$")
+    ax.set_xlim(th["a_c"] ** 2 - 0.17, th["a2"][-1] * 1.02)
+    ax.grid(alpha=0.3)
+    _mark_thresholds(ax, th)
+
+
+FIGURES = {"1a": "fig1a_gamma", "1b": "fig1b_chi", "2a": "fig2a_eta1_N1", "2b": "fig2b_M1"}
+
+
+def plot_figures(th, pts, out, *, dsmc_label="DSMC"):
+    """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = pathlib.Path(out)
+    note = (r"$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk); black: $\gamma>0$ branch, "
+            r"blue: $\gamma<0$ continuation; symbols: " + dsmc_label)
+    paths = []
+    for name, stem in FIGURES.items():
+        fig, ax = plt.subplots(figsize=(5.2, 4.2))
+        _panel(ax, name, th, pts)
+        ax.set_title(f"Fig. {name[0]}" + ax.get_title())
+        fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=7, color="dimgray")
+        fig.tight_layout(rect=(0, 0.03, 1, 1))
+        p = out / f"{stem}.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        paths.append(p)
+    fig, axs = plt.subplots(2, 2, figsize=(11, 8.6))
+    for ax, name in zip(axs.ravel(), FIGURES):
+        _panel(ax, name, th, pts)
+        ax.set_title(f"Fig. {name[0]}" + ax.get_title())
+    fig.suptitle("Seed paper Figs. 1 and 2: " + note, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    p = out / "figures.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.5,
+                 cache=CACHE_FILE, progress=True):
+    """The whole ``jaxcouette figures`` pipeline; returns the list of written paths."""
+    import jax
+
+    import jaxcouette as jc
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    _log(progress, f"[figures] theory: gas + impurity (mu = 2, 0.5) on {points} shear rates ...")
+    t0 = time.perf_counter()
+    th = theory_curves(points=points, a_max=a_max)
+    t_theory = time.perf_counter() - t0
+    _log(progress, f"[figures]   a_th = {th['a_th']:.6f}, a_c = {th['a_c']:.6f} ({t_theory:.1f} s)")
+    if dsmc:
+        pts = run_dsmc_points(particles=particles, steps=steps, key=key, progress=progress)
+        dsmc_settings = dict(source="run", particles=particles, steps=steps, key=key,
+                             runs=[list(r) for r in DSMC_RUNS])
+        label = f"DSMC ({particles} particles/species, {steps} steps)"
+    else:
+        pts, dsmc_settings = load_cached_points(cache)
+        dsmc_settings = dict(dsmc_settings, source=str(cache))
+        label = "DSMC (cached data set)"
+        _log(progress, f"[figures] DSMC: {len(pts)} cached points from {cache}")
+    written = []
+    write_theory_csv(th, out / "theory.csv")
+    write_points_csv(pts, out / "dsmc.csv")
+    written += [out / "theory.csv", out / "dsmc.csv"]
+    _log(progress, "[figures] plotting ...")
+    written += plot_figures(th, pts, out, dsmc_label=label)
+    meta = dict(alpha=ALPHA, alpha12=ALPHA, size_ratio=1.0, mass_ratios=list(MASS_RATIOS), model="gk",
+                z=th["z"], a_th=th["a_th"], a_c=th["a_c"], gamma_c=th["gamma_c"], points=points,
+                a_max=a_max, dsmc=dsmc_settings, seconds_theory=t_theory,
+                seconds_total=time.perf_counter() - t_start,
+                files=[p.name for p in written], jaxcouette=jc.__version__, jax=jax.__version__,
+                numpy=np.__version__, python=platform.python_version(), machine=platform.platform())
+    (out / "figures.json").write_text(json.dumps(meta, indent=2))
+    written.append(out / "figures.json")
+    _log(progress, f"[figures] wrote {len(written)} files to {out} in {meta['seconds_total']:.1f} s")
+    return written

@@ -1,0 +1,139 @@
+"""Tests of the ``jaxcouette`` command-line interface (jaxcouette.cli) and of jaxcouette.figures."""
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxcouette import cli, figures
+
+
+def _err_line(capsys):
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("jaxcouette: error: ")
+    return lines[0]
+
+
+@pytest.mark.parametrize("argv", [
+    [],
+    ["bogus"],
+    ["sweep"],
+    ["sweep", "gas", "--points", "x"],
+    ["sweep", "gas", "--alpha", "1.5"],               # ValueError from the library
+    ["sweep", "gas", "--alpha", "0.3,0.5", "--model", "nope"],
+    ["sweep", "impurity", "--alpha", "0.5"],          # missing --mass-ratio
+    ["sweep", "impurity", "--alpha", "0.3,0.5", "--mass-ratio", "1,2"],  # two lists
+    ["sweep", "gas", "--a-min", "1.0", "--a-max", "0.9"],
+    ["figures"],                                      # missing --out
+    ["fit", "does-not-exist.csv"],
+    ["simulate", "--alpha", "0.5"],                   # missing --wall-speed
+])
+def test_argument_errors_one_line_exit_2(argv, capsys):
+    assert cli.main(argv) == 2
+    _err_line(capsys)
+
+
+def test_library_error_message_is_passed_through(capsys):
+    assert cli.main(["sweep", "gas", "--alpha", "1.5"]) == 2
+    assert "alpha" in _err_line(capsys)
+
+
+def test_console_script_exit_status():
+    r = subprocess.run([sys.executable, "-c", "import sys; from jaxcouette.cli import main; "
+                        "sys.exit(main(['sweep', 'gas', '--alpha', '-1']))"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and r.stderr.startswith("jaxcouette: error:")
+    assert "Traceback" not in r.stderr
+
+
+def test_sweep_gas_writes_csv_and_json(tmp_path, capsys):
+    out = tmp_path / "sweep.csv"
+    rc = cli.main(["sweep", "gas", "--alpha", "0.5", "--a-min", "0.62", "--a-max", "2",
+                   "--points", "5", "--out", str(out)])
+    assert rc == 0
+    assert "[sweep 1/1]" in capsys.readouterr().out
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 5
+    for c in ("alpha", "a", "a2", "gamma", "eta", "N", "M", "kappa", "phi", "converged"):
+        assert c in rows[0]
+    a = np.array([float(r["a"]) for r in rows])
+    g = np.array([float(r["gamma"]) for r in rows])
+    assert a[0] == pytest.approx(0.62) and a[-1] == pytest.approx(2.0)
+    assert g[0] < 0 < g[-1]  # both branches (a_th = 0.7655)
+    assert all(float(r["converged"]) == 1 for r in rows)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["system"] == "gas" and meta["points"] == 5
+    assert meta["parameters"][0]["a_th"] == pytest.approx(0.7654655, abs=1e-6)
+    for k in ("jaxcouette", "jax", "python"):
+        assert k in meta
+
+
+def test_fit_missing_module_or_runs(tmp_path, capsys):
+    p = tmp_path / "d.csv"
+    p.write_text("a,gamma,gamma_err\n0.9,0.03,0.003\n1.0,0.05,0.003\n1.1,0.08,0.003\n")
+    try:
+        import jaxcouette.fit  # noqa: F401
+        have_fit = hasattr(jaxcouette.fit, "fit_restitution")
+    except ImportError:
+        have_fit = False
+    if have_fit:
+        pytest.skip("jaxcouette.fit exists: covered by its own tests")
+    rc = cli.main(["fit", str(p)])
+    assert rc != 0
+    assert "fit_restitution" in _err_line(capsys)
+
+
+def _fake_theory():
+    a = np.linspace(0.61, 1.5, 40)
+    ath, ac = 0.7654655, 0.6097487
+    th = {"a": a, "a2": a**2, "gamma": 0.1 * (a - ath), "branch": np.where(a >= ath, 1.0, -1.0)}
+    for mu in figures.MASS_RATIOS:
+        th[f"chi_mu{mu:g}"] = mu**0.5 + 0.1 * a
+        th[f"eta1_mu{mu:g}"] = 1 - 0.3 * a
+        th[f"N1_mu{mu:g}"] = 0.5 * a
+        th[f"M1_mu{mu:g}"] = 0.05 * (a - ath)
+    th.update(a_th=ath, a_c=ac, gamma_c=-0.03, z=0.25)
+    return th
+
+
+def test_plot_and_csv_writers(tmp_path):
+    pytest.importorskip("matplotlib")
+    th = _fake_theory()
+    pts, _ = figures.load_cached_points()
+    assert {p["mu"] for p in pts} == set(figures.MASS_RATIOS)
+    for p in pts:
+        for k in figures.DSMC_KEYS:
+            assert np.isfinite(p[k]) and p[k + "_err"] >= 0
+    figures.write_theory_csv(th, tmp_path / "theory.csv")
+    figures.write_points_csv(pts, tmp_path / "dsmc.csv")
+    paths = figures.plot_figures(th, pts, tmp_path)
+    names = {p.name for p in paths}
+    assert names == {f"{s}.png" for s in figures.FIGURES.values()} | {"figures.png"}
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    header = (tmp_path / "theory.csv").read_text().splitlines()[0].split(",")
+    assert {"a", "a2", "gamma", "branch", "chi_mu2", "chi_mu0.5", "eta1_mu2", "N1_mu2", "M1_mu2"} <= set(header)
+    with (tmp_path / "dsmc.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == len(pts)
+
+
+@pytest.mark.slow
+def test_figures_no_dsmc_end_to_end(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    rc = cli.main(["figures", "--no-dsmc", "--points", "60", "--out", str(tmp_path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "[figures]" in out
+    for name in ["theory.csv", "dsmc.csv", "figures.json", "figures.png"] + \
+            [f"{s}.png" for s in figures.FIGURES.values()]:
+        assert (tmp_path / name).stat().st_size > 0, name
+    meta = json.loads((tmp_path / "figures.json").read_text())
+    assert meta["a_th"] == pytest.approx(0.7654655, abs=1e-6)
+    th = np.genfromtxt(tmp_path / "theory.csv", delimiter=",", names=True)
+    assert np.all(th["converged"] == 1)
