@@ -74,19 +74,22 @@ def test_sweep_gas_writes_csv_and_json(tmp_path, capsys):
         assert k in meta
 
 
-def test_fit_missing_module_or_runs(tmp_path, capsys):
+@pytest.mark.slow
+def test_fit_subcommand_recovers_alpha(tmp_path, capsys):
+    """`jaxcouette fit` on noiseless theory data (α = 0.5) writes estimates close to 0.5."""
+    import json
+
+    import jaxcouette as jc
+
+    a = np.array([0.9, 1.1, 1.4, 1.8])
+    g = np.asarray(jc.solve_gas(a, alpha=0.5).gamma)
     p = tmp_path / "d.csv"
-    p.write_text("a,gamma,gamma_err\n0.9,0.03,0.003\n1.0,0.05,0.003\n1.1,0.08,0.003\n")
-    try:
-        import jaxcouette.fit  # noqa: F401
-        have_fit = hasattr(jaxcouette.fit, "fit_restitution")
-    except ImportError:
-        have_fit = False
-    if have_fit:
-        pytest.skip("jaxcouette.fit exists: covered by its own tests")
-    rc = cli.main(["fit", str(p)])
-    assert rc != 0
-    assert "fit_restitution" in _err_line(capsys)
+    p.write_text("a,gamma,gamma_err\n" + "".join(f"{float(x)!r},{float(y)!r},0.002\n" for x, y in zip(a, g)))
+    out = tmp_path / "est.json"
+    rc = cli.main(["fit", str(p), "--out", str(out)])
+    assert rc == 0
+    est = json.loads(out.read_text())
+    assert est["params"] == ["alpha"] and abs(est["result"]["params"]["alpha"] - 0.5) < 1e-6, est
 
 
 def _fake_theory():
