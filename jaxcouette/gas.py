@@ -312,18 +312,24 @@ def _gas_block(a, z, gc, a2c, rule):
     )
 
 
-def resolve_z(alpha, z, model):
-    """z from either ``alpha`` (through the preset) or directly; validates concrete inputs."""
+def resolve_z(alpha, z, model, *, check=True):
+    """z from either ``alpha`` (through the preset) or directly.
+
+    With ``check`` (a concrete call with errors='raise') invalid values raise ``ValueError``;
+    otherwise they become NaN (the documented NaN policy).
+    """
     if (alpha is None) == (z is None):
         raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
     if z is None:
         check_float64(alpha, names=("alpha",))
-        check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
+        if check:
+            check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
         alpha = jnp.asarray(alpha, dtype=float)
         ok = (alpha > 0) & (alpha <= 1)
         return jnp.where(ok, get_model(model).z(alpha), jnp.nan)
     check_float64(z, names=("z",))
-    check_range("z", z, 0.0, None)
+    if check:
+        check_range("z", z, 0.0, None)
     return jnp.asarray(z, dtype=float)
 
 
@@ -351,15 +357,11 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     if errors not in ("raise", "nan"):
         raise ValueError(f"errors must be 'raise' or 'nan', got {errors!r}")
     concrete = is_concrete(a, alpha, z)
+    check = concrete and errors == "raise"
     check_float64(a, names=("a",))
-    if concrete and errors == "raise":
+    if check:
         check_range("a", a, 0.0, None)
-        zz = resolve_z(alpha, z, model)
-    else:
-        try:
-            zz = resolve_z(alpha, z, model) if not concrete else _resolve_z_nan(alpha, z, model)
-        except ValueError:
-            raise
+    zz = resolve_z(alpha, z, model, check=check)
     if concrete:
         sol = bucketed(_solve_gas_core, (a, zz), get_rule(rule))
     else:
@@ -378,14 +380,3 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
                 )
             raise ValueError(f"gamma(a) root finding did not converge at a = {av:.6g}")
     return sol
-
-
-def _resolve_z_nan(alpha, z, model):
-    """Like :func:`resolve_z` but invalid concrete values become NaN (errors='nan')."""
-    if (alpha is None) == (z is None):
-        raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
-    if z is None:
-        alpha = jnp.asarray(alpha, dtype=float)
-        ok = (alpha > 0) & (alpha <= 1)
-        return jnp.where(ok, get_model(model).z(alpha), jnp.nan)
-    return jnp.asarray(z, dtype=float)
