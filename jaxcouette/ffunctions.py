@@ -75,6 +75,7 @@ def f_moments(y, z, ms0=(), ms1=(), *, rule="default", imag=False):
     """
     rule = get_rule(rule)
     x, W = _nodes(rule)
+    x_np = rule.nodes()[0]
     b = (1.0 + z)[..., None]
     w = x / b
     sig = sigma_kernel(w, z[..., None])
@@ -86,7 +87,7 @@ def f_moments(y, z, ms0=(), ms1=(), *, rule="default", imag=False):
         if not ms:
             out.append(None)
             continue
-        xm = np.stack([np.asarray(x_np) ** m for m in ms for x_np in [rule.nodes()[0]]])  # (M, N)
+        xm = np.stack([x_np**m for m in ms])  # (M, N) constant: moments of the nodes
         integ = jnp.einsum("...n,mn->...m", vals[name] * W, jnp.asarray(xm))
         scale = b ** (-(jnp.asarray(ms, dtype=float) + 1.0))
         out.append(integ * scale)

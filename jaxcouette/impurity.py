@@ -39,7 +39,7 @@ from ._config import check_float64, is_concrete
 from ._validate import check_range
 from .ffunctions import f_moments
 from .gas import GasSolution, _solve_gas_core, gas_rheology
-from .presets import CollisionModel, CustomModel, get_model
+from .presets import get_model
 from .quadrature import get_rule
 from ._batching import bucketed, chunked
 from .roots import implicit_root, newton_bisect
