@@ -58,3 +58,8 @@ def bucketed(core, arrays, *static):
     flat = [jnp.concatenate([x, jnp.broadcast_to(x[-1], (nb - n,))]) if nb > n else x for x in flat]
     out = core(*flat, *static)
     return jax.tree_util.tree_map(lambda y: y[:n].reshape(shape + y.shape[1:]), out)
+
+
+def lift_to(x, ref):
+    """``x`` with a trailing axis added when ``ref`` carries one more (e.g. a grid of trial points)."""
+    return x[..., None] if jnp.ndim(ref) > jnp.ndim(x) else x

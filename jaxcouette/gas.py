@@ -41,7 +41,7 @@ from ._validate import check_finite, check_range
 from .ffunctions import f_moments, heat_flux_integrals
 from .presets import get_model
 from .quadrature import get_rule
-from ._batching import bucketed, chunked
+from ._batching import bucketed, chunked, lift_to
 from .roots import golden_min, implicit_root, newton_bisect
 
 __all__ = [
@@ -166,9 +166,10 @@ def _critical(z, rule):
     # One golden-section search serves both cases: the minimum of a² (kind "min"), or the zero
     # γ0 of a² as the minimum of |a²| on its sign-change bracket (kind "zero").
     hi = jnp.where(is_zero, hi_zero, hi_min)
-    h = lambda g: (lambda v: jnp.where(is_zero[..., None] if g.ndim > z.ndim else is_zero, jnp.abs(v), v))(
-        _a2(g, z[..., None] if g.ndim > z.ndim else z, rule)
-    )
+    def h(g):
+        v = _a2(g, lift_to(z, g), rule)
+        return jnp.where(lift_to(is_zero, g), jnp.abs(v), v)
+
     g_best, h_best = golden_min(h, lo, hi, iters=80)
     gc = jnp.where(found, g_best, -g_max)
     a2c = jnp.where(is_zero | ~found, 0.0, h_best)

@@ -41,7 +41,7 @@ from .ffunctions import f_moments
 from .gas import GasSolution, _solve_gas_core, gas_rheology
 from .presets import get_model
 from .quadrature import get_rule
-from ._batching import bucketed, chunked
+from ._batching import bucketed, chunked, lift_to
 from .roots import implicit_root, newton_bisect
 
 __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
@@ -141,9 +141,8 @@ def _chi_solve(params, model, rule):
 
     def R0(u):
         chi = jnp.exp(u)
-        beta, z1, tau, at, zt, _ = _mapped(chi, a[..., None] if u.ndim > a.ndim else a, 0.0,
-                                          *(p[..., None] if u.ndim > a.ndim else p for p in (alpha, alpha12, mu, omega)),
-                                          model)
+        lifted = (lift_to(p, u) for p in (a, alpha, alpha12, mu, omega))
+        beta, z1, tau, at, zt, _ = _mapped(chi, next(lifted), 0.0, *lifted, model)
         b = 1.0 + zt
         return jnp.where(b > 1e-12, chi / tau - 1.0 / b - (2.0 / 3.0) * at**2 / b**3, -1.0)
 
