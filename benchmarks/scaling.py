@@ -5,9 +5,11 @@ Each (level, batch size, layout) is measured in a fresh subprocess, so that the 
 memory (VmHWM from /proc/self/status, falling back to ru_maxrss) belongs to that size alone.
 Two layouts are timed:
 
-* ``direct``: ``jax.jit(lambda a: solve_gas(a, alpha=0.5).gamma)`` on the whole array (one
-  vectorised Newton loop; its working set is batch x nodes doubles);
-* ``chunked``: the same on chunks of ``--chunk`` points through ``jax.lax.map`` (bounded memory).
+* ``batched``: ``jax.jit(lambda a: solve_gas(a, alpha=0.5).gamma)`` on the whole array — the
+  public call, which solves in blocks of 64 points internally (``lax.map``: bounded memory, each
+  block's Newton loop stops on its own);
+* ``vmap``: ``jax.jit(jax.vmap(scalar solve))`` — one vectorised Newton loop over the whole batch
+  (runs until its slowest point has converged; working set batch x nodes doubles). Up to 10^5.
 
 Usage::
 
@@ -44,7 +46,7 @@ def _peak_rss_mib():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def worker(n, level, layout, chunk, repeats):
+def worker(n, level, layout, repeats):
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -55,16 +57,7 @@ def worker(n, level, layout, chunk, repeats):
 
     rss0 = _peak_rss_mib()
     g = lambda a: jc.solve_gas(a, alpha=ALPHA, rule=level, errors="nan").gamma
-    if layout == "direct" or n <= chunk:
-        f = jax.jit(g)
-    else:
-        def f_(a):
-            m = a.shape[0]
-            pad = (-m) % chunk
-            ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
-            return jax.lax.map(g, ap.reshape(-1, chunk)).reshape(-1)[:m]
-
-        f = jax.jit(f_)
+    f = jax.jit(g if layout == "batched" else jax.vmap(g))
     a = jnp.asarray(np.random.default_rng(0).uniform(A_LO, A_MAX, n))
     t0 = time.perf_counter()
     lowered = f.lower(a)
@@ -79,13 +72,13 @@ def worker(n, level, layout, chunk, repeats):
         compiled(a).block_until_ready()
         best = min(best, time.perf_counter() - t0)
     ok = float(np.mean(np.isfinite(np.asarray(out))))
-    return dict(n=n, level=level, layout=layout, chunk=chunk if layout == "chunked" else n, compile_s=t_compile,
+    return dict(n=n, level=level, layout=layout, compile_s=t_compile,
                 time_s=best, per_point_s=best / n, peak_rss_mib=_peak_rss_mib(), rss_after_import_mib=rss0,
                 finite_fraction=ok)
 
 
-def run_one(n, level, layout, chunk, repeats, timeout):
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps([n, level, layout, chunk, repeats])]
+def run_one(n, level, layout, repeats, timeout):
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps([n, level, layout, repeats])]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -100,7 +93,6 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="out/bench")
-    ap.add_argument("--chunk", type=int, default=64)
     ap.add_argument("--max-n", type=int, default=None, help="largest batch (default 10^6, quick 10^3)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="per-measurement timeout [s]")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
@@ -121,23 +113,22 @@ def main(argv=None):
     plan = []
     for level in levels:
         for n in sizes:
-            # the direct layout at 10^6 needs ~batch*nodes*8 B per live temporary (GBs): chunked only
-            if n < 10**6 or args.quick:
-                plan.append((n, level, "direct"))
-            if n > args.chunk:
-                plan.append((n, level, "chunked"))
+            plan.append((n, level, "batched"))
+            # the vmap layout needs ~batch*nodes*8 B per live temporary (GBs at 10^6)
+            if 1 < n <= 10**5:
+                plan.append((n, level, "vmap"))
     if not args.quick:
         plan = [p for p in plan if p[1] == "default" or p[0] <= 10**4]  # other levels: up to 10^4
     for n, level, layout in plan:
         repeats = 3 if n <= 10**3 else (1 if n <= 10**5 else 0)
-        r = run_one(n, level, layout, args.chunk, repeats, args.timeout)
+        r = run_one(n, level, layout, repeats, args.timeout)
         rows.append(r)
         if "error" in r:
             print(f"{level:8s} {layout:8s} n={n:>8d}: ERROR {r['error']}", flush=True)
         else:
             print(f"{level:8s} {layout:8s} n={n:>8d}: {r['time_s']:.4g} s ({r['per_point_s']:.3g} s/pt), compile "
                   f"{r['compile_s']:.2f} s, peak RSS {r['peak_rss_mib']:.0f} MiB", flush=True)
-    keys = ["n", "level", "layout", "chunk", "compile_s", "time_s", "per_point_s", "peak_rss_mib",
+    keys = ["n", "level", "layout", "compile_s", "time_s", "per_point_s", "peak_rss_mib",
             "rss_after_import_mib", "finite_fraction", "error"]
     with open(os.path.join(args.out, "scaling.csv"), "w", newline="") as fh:
         fh.write(f"# platform={platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__}\n")
@@ -161,14 +152,14 @@ def main(argv=None):
 
         fig, ax = plt.subplots(1, 2, figsize=(10, 4))
         for level in levels:
-            for layout, ls in (("direct", "-"), ("chunked", "--")):
+            for layout, ls in (("batched", "-"), ("vmap", "--")):
                 rs = [r for r in rows if r.get("level") == level and r.get("layout") == layout and "error" not in r]
                 if rs:
                     ax[0].loglog([r["n"] for r in rs], [r["time_s"] for r in rs], "o" + ls, label=f"{level} {layout}")
                     ax[1].semilogx([r["n"] for r in rs], [r["per_point_s"] * 1e6 for r in rs], "o" + ls,
                                    label=f"{level} {layout}")
         ns = [s for s in sizes]
-        ax[0].loglog(ns, [4e-4 * s for s in ns], "k:", lw=0.8, label="linear (0.4 ms/pt)")
+        ax[0].loglog(ns, [3e-5 * s for s in ns], "k:", lw=0.8, label="linear (30 µs/pt)")
         ax[0].set_xlabel("batch size")
         ax[0].set_ylabel("wall time [s]")
         ax[1].set_xlabel("batch size")

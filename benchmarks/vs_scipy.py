@@ -6,8 +6,12 @@ What is compared (preset "gk", alpha = 0.5 so z = 0.25; impurity alpha12 = 0.5, 
 * gamma(a): time per point for batches of 10, 10^3, 10^5 shear rates drawn uniformly from
   [1.02 a_c, 2.5] (both branches), accuracy against 30-digit mpmath on a subsample;
 * gradients d gamma/da and d gamma/d alpha: SciPy by central finite differences (2 extra solves per
-  parameter), jaxcouette by implicit differentiation (custom_jvp) through ``jax.vmap(jax.grad)``;
-* chi(a) (impurity temperature ratio), when ``jaxcouette.solve_impurity`` exists.
+  parameter), jaxcouette by implicit differentiation (custom_jvp): two forward-mode JVPs of the
+  batched ``solve_gas`` call sharing one primal solve;
+* chi(a) (impurity temperature ratio).
+
+jaxcouette side: ``jax.jit`` of the public batched call (``solve_gas(a, alpha=...).gamma``,
+``solve_impurity(...).chi``), which blocks the batch internally; timed after a warm-up call.
 
 SciPy reference ("careful researcher script"): the stable Gaussian average
 A = sqrt(pi) theta erfcx(theta) (psi > 0), 2 theta~ dawsn(theta~) (psi < 0), 25-term series for
@@ -269,59 +273,29 @@ def mp_chi(a, g, chi0):
 
 
 # ============================================================================ jaxcouette side
-def _gamma_scalar(a, alpha):
-    return jc.solve_gas(a, alpha=alpha, errors="nan").gamma
+def make_jax_fns():
+    """The calls a user writes: ``solve_gas`` on the whole batch (blocked internally), jitted.
 
-
-def make_jax_fns(chunk):
-    """jit(vmap(.)) of gamma and of its (a, alpha) gradient, mapped over chunks of ``chunk`` points.
-
-    ``lax.map`` over chunks bounds the working set and keeps the Newton loops of a chunk in lock
-    step only with each other (the while-loop of a vmapped batch runs until its slowest element
-    converges); see README_BENCH.md for the chunk-size scan.
+    The gradient (dγ/da, dγ/dα) per point is two forward-mode JVPs sharing one primal solve
+    (``vmap`` over the two tangents; implicit-function rule). Under ``jit`` only the returned
+    outputs are computed (XLA drops the unused rheology).
     """
-    vg = jax.vmap(_gamma_scalar, in_axes=(0, None))
-    vgrad = jax.vmap(jax.grad(_gamma_scalar, argnums=(0, 1)), in_axes=(0, None))
+    def gamma(a, alpha):
+        return jc.solve_gas(a, alpha=alpha, errors="nan").gamma
 
-    def chunked(fn):
-        def run(a, alpha):
-            n = a.shape[0]
-            if n <= chunk:
-                return fn(a, alpha)
-            pad = (-n) % chunk
-            ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
-            out = jax.lax.map(lambda c: fn(c, alpha), ap.reshape(-1, chunk))
-            return jax.tree_util.tree_map(lambda o: o.reshape(-1)[:n], out)
+    def grad(a, alpha):
+        tangents = (jnp.stack([jnp.ones_like(a), jnp.zeros_like(a)]), jnp.array([0.0, 1.0]))
+        d = jax.vmap(lambda ta, tal: jax.jvp(gamma, (a, alpha), (ta, tal))[1])(*tangents)
+        return d[0], d[1]
 
-        return jax.jit(run)
-
-    return chunked(vg), chunked(vgrad)
+    return jax.jit(gamma), jax.jit(grad)
 
 
-def make_jax_chi(chunk):
-    solve_impurity = getattr(jc, "solve_impurity")
+def make_jax_chi():
+    def chi(a, alpha):
+        return jc.solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, errors="nan").chi
 
-    def chi_scalar(a, alpha):
-        return solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, errors="nan").chi
-
-    def chi_scalar_noerr(a, alpha):
-        return solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA).chi
-
-    v = jax.vmap(chi_scalar, in_axes=(0, None))
-    try:
-        jax.eval_shape(v, jnp.ones(2), ALPHA)
-    except TypeError:  # no errors= keyword
-        v = jax.vmap(chi_scalar_noerr, in_axes=(0, None))
-
-    def run(a, alpha):
-        n = a.shape[0]
-        if n <= chunk:
-            return v(a, alpha)
-        pad = (-n) % chunk
-        ap = jnp.concatenate([a, jnp.full((pad,), a[0])]) if pad else a
-        return jax.lax.map(lambda c: v(c, alpha), ap.reshape(-1, chunk)).reshape(-1)[:n]
-
-    return jax.jit(run)
+    return jax.jit(chi)
 
 
 def time_jax(fn, *args, repeats=3):
@@ -361,7 +335,6 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="CI-sized run")
     ap.add_argument("--out", default="out/bench")
-    ap.add_argument("--chunk", type=int, default=64, help="jaxcouette chunk size (lax.map)")
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
@@ -376,7 +349,7 @@ def main(argv=None):
     gc, ac = (float(v) for v in jc.critical_point(Z))
     a_lo = 1.02 * ac
     print(f"# gk, alpha={ALPHA}, z={Z}, a_th={math.sqrt(1.5 * Z * (1 + Z) ** 2):.6f}, a_c={ac:.6f}, gamma_c={gc:.6f}")
-    print(f"# shear rates uniform in [{a_lo:.4f}, {A_MAX}]; jaxcouette chunk={args.chunk}")
+    print(f"# shear rates uniform in [{a_lo:.4f}, {A_MAX}]")
 
     rows = []  # table rows
     acc_rows = []
@@ -410,7 +383,7 @@ def main(argv=None):
               flush=True)
 
     # ---------------------------------------------------------------- gamma(a) forward + gradient
-    fwd, grad = make_jax_fns(args.chunk)
+    fwd, grad = make_jax_fns()
     mp_done = None
     for n in batches:
         a_np = rng.uniform(a_lo, A_MAX, n)
@@ -462,7 +435,7 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- chi(a) (impurity)
     try:
-        chi_fn = make_jax_chi(args.chunk)
+        chi_fn = make_jax_chi()
         have_imp = True
     except (ImportError, AttributeError) as exc:
         print(f"# chi skipped: solve_impurity not available ({exc})")

@@ -33,7 +33,6 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 from jax.scipy.special import dawsn, erfcx
 
 __all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "PSI_SWITCH"]
@@ -65,9 +64,12 @@ _SERIES = {
 
 
 def _horner(coeffs, x):
-    """Horner evaluation as a fixed-length loop (small programs: fast compiles, any-order AD)."""
-    c = jnp.asarray(coeffs)
-    return lax.fori_loop(1, len(coeffs), lambda i, acc: acc * x + c[i], jnp.full_like(x, coeffs[0]))
+    """Horner evaluation, unrolled: XLA fuses the chain (and its derivatives) into one loop over
+    the nodes, ~2 ns per node for 40 terms (a ``fori_loop`` costs 5x that, its JVP 20x)."""
+    acc = jnp.full_like(x, coeffs[0])
+    for c in coeffs[1:]:
+        acc = acc * x + c
+    return acc
 
 
 @jax.custom_jvp

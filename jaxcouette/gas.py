@@ -38,6 +38,7 @@ import numpy as np
 
 from ._config import check_float64, is_concrete
 from ._validate import check_finite, check_range
+from .basic import gaussian_averages, sigma_kernel
 from .ffunctions import f_moments, heat_flux_integrals
 from .presets import get_model
 from .quadrature import get_rule
@@ -91,11 +92,30 @@ class GasSolution(NamedTuple):
 
 
 # ----------------------------------------------------------------------------- explicit a^2(γ)
+def _a2_nodes(z, rule):
+    """γ-independent part of :func:`_a2` at ``z``: σ(w_i)² and the weights of F₀₀, F₁₀, F₁₂.
+
+    With x = (1+z)w: F₀₀ = Σ W_i/b (A−1), F₁₀ = Σ W_i/b (Φ₂−1), F₁₂ = Σ W_i x_i²/b³ (Φ₂−1).
+    Computed once per root search (only ψ = γσ² changes between Newton iterations).
+    """
+    x, W = (jnp.asarray(v) for v in get_rule(rule).nodes())
+    b = (1.0 + z)[..., None]
+    sig2 = sigma_kernel(x / b, z[..., None]) ** 2
+    return sig2, W / b, W * x**2 / b**3
+
+
+def _a2_from_nodes(gamma, z, nodes):
+    sig2, w0, w2 = nodes
+    Am1, Pm1 = gaussian_averages(gamma[..., None] * sig2, ("Am1", "Phi2m1"))
+    F00 = jnp.sum(w0 * Am1, axis=-1)
+    F10 = jnp.sum(w0 * Pm1, axis=-1)
+    F12 = jnp.sum(w2 * Pm1, axis=-1)
+    return (3.0 * z / (1.0 + z) - 2.0 * F00 - F10) / (2.0 / (1.0 + z) ** 3 + F12)
+
+
 def _a2(gamma, z, rule):
-    F0, F1 = f_moments(gamma, z, (0,), (0, 2), rule=rule)
-    num = 3.0 * z / (1.0 + z) - 2.0 * F0[..., 0] - F1[..., 0]
-    den = 2.0 / (1.0 + z) ** 3 + F1[..., 1]
-    return num / den
+    gamma, z = jnp.broadcast_arrays(jnp.asarray(gamma, dtype=float), jnp.asarray(z, dtype=float))
+    return _a2_from_nodes(gamma, z, _a2_nodes(z, rule))
 
 
 def _threshold_a2(z):
@@ -196,29 +216,39 @@ _critical_jit = jax.jit(_critical, static_argnums=1)
 
 
 # ----------------------------------------------------------------------------- γ(a)
+# On γ ∈ [0, 10] the slope of a²(γ) is >= 3.2949 for every z in [0, 5] (measured; minimum at
+# z = 0, γ = 10), so hi = (a² − a_th²)/3 brackets the root whenever hi <= _SLOPE_SAFE_G and z <= _SLOPE_SAFE_Z.
+_SLOPE_SAFE_G = 10.0
+_SLOPE_SAFE_Z = 5.0
+
+
 def _gamma_solve(params, rule):
     a, z, gc, a2c = params
     a2 = a**2
     ath2 = _threshold_a2(z)
     upper = a2 >= ath2
-    f = lambda g: _a2(g, z, rule) - a2
-    # upper branch: [0, hi], hi doubled until f(hi) >= 0 (slope of a²(γ) exceeds 3 for γ >= 0,
-    # so the first guess almost always brackets)
-    hi0 = jnp.where(upper, jnp.maximum((a2 - ath2) / 3.0, 1e-3), 1e-3)
+    nodes = jax.lax.stop_gradient(_a2_nodes(z, rule))
+    f = lambda g: _a2_from_nodes(g, z, nodes) - a2
+    # upper branch: [0, hi] with hi = (a² − a_th²)/3, which brackets by the slope bound above;
+    # otherwise hi is doubled until f(hi) >= 0 (evaluations only for elements that need it).
+    hi0 = jnp.maximum((a2 - ath2) / 3.0, 1e-3)
+    unsure = upper & ((hi0 > _SLOPE_SAFE_G) | (z > _SLOPE_SAFE_Z))
 
     def grow(state):
-        i, lo, hi, _ = state
-        short = upper & (f(hi) < 0)
+        i, lo, hi, short = state
+        short = short & (f(hi) < 0)
         return i + 1, jnp.where(short, hi, lo), jnp.where(short, 2.0 * hi, hi), short
 
     def need(state):
-        return (state[0] == 0) | ((state[0] < 60) & jnp.any(state[3]))
+        return (state[0] < 60) & jnp.any(state[3])
 
-    _, lo_up, hi_up, _ = jax.lax.while_loop(need, grow, (0, jnp.zeros_like(a2), hi0, jnp.ones_like(upper)))
+    _, lo_up, hi_up, _ = jax.lax.while_loop(need, grow, (0, jnp.zeros_like(a2), hi0, unsure))
     lo = jnp.where(upper, lo_up, gc)
     hi = jnp.where(upper, hi_up, 0.0)
     x0 = (a2 - ath2) / _slope0_closed(z)
-    g = newton_bisect(f, lo, hi, x0)
+    # residual at rounding level: a² and the F sums are O(max(a², a_th², 1)) with ~1e-16 errors
+    ftol = 2e-16 * jnp.maximum(jnp.maximum(a2, ath2), 1.0)
+    g = newton_bisect(f, lo, hi, x0, ftol=ftol)
     exists = upper | (a2 >= a2c)
     return jnp.where(exists, g, jnp.nan)
 

@@ -22,20 +22,30 @@ from jax import lax
 __all__ = ["newton_bisect", "golden_min", "implicit_root"]
 
 
-def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300):
+def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300, ftol=0.0, accept=1e-9,
+                  return_iterations=False):
     """Root of the increasing function ``f`` in ``[lo, hi]`` (``f(lo) <= 0 <= f(hi)`` assumed).
 
     Args:
         f: scalar function ``x -> f(x)`` (JAX-traceable); its derivative is taken by ``jax.jvp``.
         lo, hi: bracket; x0: starting point (clipped into the bracket).
         max_iter: iteration budget (each iteration costs one value + one derivative).
-        rtol, atol: stop when the step is below ``rtol*|x| + atol`` or ``f(x) == 0``.
+        rtol, atol: stop when the last step (or the bracket) is below ``rtol*|x| + atol``.
+        ftol: absolute residual tolerance (scalar or array): ``|f(x)| <= ftol`` means the residual
+            is at its rounding level, the final Newton step is taken and the element stops.
+        accept: stop after a Newton step ``d`` with ``|d| <= accept*|x|`` that is also at most 1e-3
+            of the previous step (convergence is visibly quadratic, so the error left after the
+            step is ~``d**2/|x|``: 1e-18 relative for the default); saves the confirming
+            iteration of a plain step test. Near a double root (linear convergence) the ratio test
+            fails and the step test decides.
+        return_iterations: also return the number of iterations each element used.
 
-    Works elementwise on arrays (the loop runs until every element has converged; converged
+    Works elementwise on arrays (the loop runs until every element has stopped; stopped
     elements are frozen).
 
     Returns:
-        The root estimate. Bracket violations are not detected here; callers check the residual.
+        The root estimate (and the iteration counts). Bracket violations are not detected here;
+        callers check the residual.
     """
     lo = jnp.asarray(lo, dtype=float)
     hi = jnp.asarray(hi, dtype=float)
@@ -45,26 +55,31 @@ def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300):
         return jax.jvp(f, (x,), (jnp.ones_like(x),))
 
     def cond(state):
-        i, x, lo, hi, step = state
-        return (i < max_iter) & jnp.any(jnp.abs(step) > rtol * jnp.abs(x) + atol)
+        return (state[0] < max_iter) & jnp.any(~state[5])
 
     def body(state):
-        i, x, lo, hi, step = state
+        i, x, lo, hi, step, done, its = state
         fx, dfx = f_and_df(x)
         lo = jnp.where(fx < 0, x, lo)
         hi = jnp.where(fx > 0, x, hi)
-        x_newton = x - fx / dfx
-        ok = jnp.isfinite(x_newton) & (x_newton > lo) & (x_newton < hi)
+        d = fx / dfx
+        x_newton = x - d
+        ok = jnp.isfinite(x_newton) & (x_newton >= lo) & (x_newton <= hi)
         x_new = jnp.where(ok, x_newton, 0.5 * (lo + hi))
-        done = (fx == 0) | ~(jnp.abs(step) > rtol * jnp.abs(x) + atol)
-        x_new = jnp.where(done, x, x_new)
-        step = jnp.where(done, 0.0, x_new - x)
-        return i + 1, x_new, lo, hi, step
+        tol = rtol * jnp.abs(x) + atol
+        quadratic = ok & (jnp.abs(d) <= accept * jnp.abs(x)) & (jnp.abs(d) <= 1e-3 * jnp.abs(step)) & (i > 0)
+        stop = (fx == 0) | (ok & (jnp.abs(fx) <= ftol)) | quadratic
+        stop = stop | ~(jnp.abs(step) > tol) | ~(hi - lo > tol)
+        x_out = jnp.where(done, x, jnp.where(fx == 0, x, x_new))
+        its = jnp.where(done, its, i + 1)
+        step = jnp.where(done, step, x_new - x)
+        return i + 1, x_out, lo, hi, step, done | stop, its
 
     lo, hi, x0 = jnp.broadcast_arrays(lo, hi, x0)
-    state = (jnp.asarray(0), x0, lo, hi, jnp.full_like(x0, jnp.inf))
-    _, x, _, _, _ = lax.while_loop(cond, body, state)
-    return x
+    state = (jnp.asarray(0), x0, lo, hi, jnp.full_like(x0, jnp.inf), jnp.zeros(x0.shape, bool),
+             jnp.zeros(x0.shape, jnp.int32))
+    out = lax.while_loop(cond, body, state)
+    return (out[1], out[6]) if return_iterations else out[1]
 
 
 def golden_min(f, lo, hi, *, iters=64):
