@@ -18,8 +18,8 @@ with the same identities. With :math:`t = 1/(2\psi)` (:math:`= \theta^2` or :mat
 
     \Phi_2 = 2t(1-A),\quad \Psi_2 = t[(1+2t)A - 2t],\quad \Psi_4 = 4t^2(1+t) - 2t^2(3+2t)A .
 
-Numerics (THEORY §8.1, §8.3): for :math:`|\psi| < \psi_s = 0.01` a 40-term Horner evaluation of
-the asymptotic series (the same for both signs); otherwise the closed forms, which then only
+Numerics (THEORY §8.1, §8.3): for :math:`|\psi| < \psi_s = 0.01` a Horner evaluation of the asymptotic
+series (the same for both signs; 23–40 terms, cut where they fall below 1e-17 of the first); otherwise the closed forms, which then only
 ever see :math:`\theta \le 7.07` — so the cancellation of :math:`\sqrt\pi\theta\,\mathrm{erfcx}(\theta)-1`
 at large :math:`\theta` and the zero band of ``jax.scipy.special.erfcx`` near 26.6 are never
 reached. Each branch receives a safe argument (the "double-where" trick), so neither values nor
@@ -51,15 +51,24 @@ def _dfact(n: int) -> float:
     return out
 
 
-# Coefficients of the asymptotic series in (-psi)^k, highest order first (for Horner).
+def _series(coef):
+    """Coefficients c_k of a series in x = -psi, highest order first (for Horner), truncated at the
+    first k whose term c_k psi_s^k is below 1e-17 c_0 (at most N_SERIES terms): shorter programs."""
+    c = np.array([coef(k) for k in range(N_SERIES)])
+    small = np.nonzero(c * PSI_SWITCH ** np.arange(N_SERIES) < 1e-17 * c[0])[0]
+    n = int(small[0]) + 1 if small.size else N_SERIES
+    return c[:n][::-1].copy()
+
+
+# Coefficients of the asymptotic series in (-psi)^k.
 _SERIES = {
-    "A": np.array([_dfact(2 * k - 1) for k in range(N_SERIES)])[::-1].copy(),
-    "Phi2": np.array([_dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
-    "Psi2": np.array([(k + 1) * _dfact(2 * k + 1) for k in range(N_SERIES)])[::-1].copy(),
-    "Psi4": np.array([(k + 1) * _dfact(2 * k + 3) for k in range(N_SERIES)])[::-1].copy(),
+    "A": _series(lambda k: _dfact(2 * k - 1)),
+    "Phi2": _series(lambda k: _dfact(2 * k + 1)),
+    "Psi2": _series(lambda k: (k + 1) * _dfact(2 * k + 1)),
+    "Psi4": _series(lambda k: (k + 1) * _dfact(2 * k + 3)),
     # A - 1 and Phi2 - 1 without the constant term (divided by x = -psi): no cancellation as psi -> 0
-    "Am1": np.array([_dfact(2 * k + 1) for k in range(N_SERIES - 1)])[::-1].copy(),
-    "Phi2m1": np.array([_dfact(2 * k + 3) for k in range(N_SERIES - 1)])[::-1].copy(),
+    "Am1": _series(lambda k: _dfact(2 * k + 1)),
+    "Phi2m1": _series(lambda k: _dfact(2 * k + 3)),
 }
 
 
