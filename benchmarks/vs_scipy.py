@@ -273,7 +273,7 @@ def mp_chi(a, g, chi0):
 
 
 # ============================================================================ jaxcouette side
-def make_jax_fns():
+def make_jax_fns(rule="default"):
     """The calls a user writes: ``solve_gas`` on the whole batch (blocked internally), jitted.
 
     The gradient (dγ/da, dγ/dα) per point is two forward-mode JVPs sharing one primal solve
@@ -281,7 +281,7 @@ def make_jax_fns():
     outputs are computed (XLA drops the unused rheology).
     """
     def gamma(a, alpha):
-        return jc.solve_gas(a, alpha=alpha, errors="nan").gamma
+        return jc.solve_gas(a, alpha=alpha, errors="nan", rule=rule).gamma
 
     def grad(a, alpha):
         tangents = (jnp.stack([jnp.ones_like(a), jnp.zeros_like(a)]), jnp.array([0.0, 1.0]))
@@ -291,9 +291,10 @@ def make_jax_fns():
     return jax.jit(gamma), jax.jit(grad)
 
 
-def make_jax_chi():
+def make_jax_chi(rule="default"):
     def chi(a, alpha):
-        return jc.solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, errors="nan").chi
+        return jc.solve_impurity(a, alpha=alpha, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, errors="nan",
+                                 rule=rule).chi
 
     return jax.jit(chi)
 
@@ -335,6 +336,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="CI-sized run")
     ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--rules", default="default,precise", help="comma-separated jaxcouette quadrature levels")
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
@@ -354,121 +356,125 @@ def main(argv=None):
     rows = []  # table rows
     acc_rows = []
 
+    rules = args.rules.split(",")
+
     # ---------------------------------------------------------------- F_{0,m} accuracy and speed
     fpts = [(0.01, 0.25, 0), (0.1, 0.0, 2), (1.0, 0.5, 4), (10.0, 0.05, 1), (-0.05, 0.25, 2), (-0.02, 0.25, 0)]
     if quick:
         fpts = fpts[::2]
     mp_vals = [mp_reference.F(0, m, y, z) for (y, z, m) in fpts]
     sp_vals = [sp_F(0, m, y, z) for (y, z, m) in fpts]
-    jx_vals = [float(jc.F0m(y, z, m)) for (y, z, m) in fpts]
-    for (y, z, m), r, s, j in zip(fpts, mp_vals, sp_vals, jx_vals):
-        acc_rows.append(dict(quantity="F0m", point=f"y={y},z={z},m={m}", mpmath=repr(r),
-                             scipy_relerr=abs(s - r) / abs(r), jax_relerr=abs(j - r) / abs(r)))
-    e_sp_F = max(r["scipy_relerr"] for r in acc_rows)
-    e_jx_F = max(r["jax_relerr"] for r in acc_rows)
+    e_sp_F = max(abs(s_ - r) / abs(r) for s_, r in zip(sp_vals, mp_vals))
+    e_jx_F = {}
+    for rule in rules:
+        jx_vals = [float(jc.F0m(y, z, m, rule=rule)) for (y, z, m) in fpts]
+        for (y, z, m), r, s_, j in zip(fpts, mp_vals, sp_vals, jx_vals):
+            acc_rows.append(dict(quantity="F0m", rule=rule, point=f"y={y},z={z},m={m}", mpmath=repr(r),
+                                 scipy_relerr=abs(s_ - r) / abs(r), jax_relerr=abs(j - r) / abs(r)))
+        e_jx_F[rule] = max(abs(j - r) / abs(r) for j, r in zip(jx_vals, mp_vals))
     ys = rng.uniform(-0.05, 2.0, 200)
-    t_sp_F, _ = time_py(lambda y: sp_F(0, 0, y, Z), ys[: (20 if quick else 100)])
+    n_sp_F = 20 if quick else 100
+    t_sp_F, _ = time_py(lambda y: sp_F(0, 0, y, Z), ys[:n_sp_F])
     for n in batches:
         yv = jnp.asarray(rng.uniform(-0.05, 2.0, n))
-        f = jax.jit(lambda y: jc.ffunctions.f_moments(y, jnp.full_like(y, Z), (0,), ())[0][..., 0])
-        if n > 20_000:  # bound memory: (n, 128) intermediates
-            f = jax.jit(lambda y: jax.lax.map(
-                lambda c: jc.ffunctions.f_moments(c, jnp.full_like(c, Z), (0,), ())[0][..., 0],
-                y.reshape(-1, 1000)).reshape(-1))
-        comp, t = time_jax(f, yv)
-        rows.append(dict(quantity="F00", batch=n, jax_per_point=t / n, jax_compile=comp, scipy_per_point=t_sp_F,
-                         scipy_points_timed=len(ys[: (20 if quick else 100)]), ratio=t_sp_F / (t / n),
-                         jax_relerr=e_jx_F, scipy_relerr=e_sp_F))
-        print(f"F00 n={n}: jax {t / n:.3g} s/pt (compile {comp:.2f} s), scipy {t_sp_F:.3g} s/pt, ratio {t_sp_F / (t / n):.0f}",
-              flush=True)
+        for rule in rules:
+            f1 = lambda y, rule=rule: jc.ffunctions.f_moments(y, jnp.full_like(y, Z), (0,), (), rule=rule)[0][..., 0]
+            # blocks of 1000 bound the (n, nodes) intermediates
+            f = jax.jit(f1 if n <= 20_000 else (lambda y: jax.lax.map(f1, y.reshape(-1, 1000)).reshape(-1)))
+            comp, t = time_jax(f, yv)
+            rows.append(dict(quantity="F00", rule=rule, batch=n, jax_per_point=t / n, jax_compile=comp,
+                             scipy_per_point=t_sp_F, scipy_points_timed=n_sp_F, ratio=t_sp_F / (t / n),
+                             jax_relerr=e_jx_F[rule], scipy_relerr=e_sp_F))
+            print(f"F00 [{rule}] n={n}: jax {t / n:.3g} s/pt (compile {comp:.2f} s), scipy {t_sp_F:.3g} s/pt, "
+                  f"ratio {t_sp_F / (t / n):.0f}", flush=True)
 
     # ---------------------------------------------------------------- gamma(a) forward + gradient
-    fwd, grad = make_jax_fns()
-    mp_done = None
+    fns = {rule: make_jax_fns(rule) for rule in rules}
+    mp_ref = None
     for n in batches:
         a_np = rng.uniform(a_lo, A_MAX, n)
         a = jnp.asarray(a_np)
-        c_f, t_f = time_jax(fwd, a, ALPHA, repeats=3 if n < 10**5 else 1)
-        c_g, t_g = time_jax(grad, a, ALPHA, repeats=3 if n < 10**5 else 1)
-        g_jax = np.asarray(fwd(a, ALPHA))
-        ga_jax, gal_jax = (np.asarray(v) for v in grad(a, ALPHA))
         sub = np.arange(n) if n <= 10 else rng.choice(n, n_sub, replace=False)
         t_sp, g_sp = time_py(sp_gamma, a_np[sub])
         subg = sub[:n_sub_grad]
-        t_spg, gg_sp = time_py(sp_gamma_grad, a_np[subg])
-        # accuracy against mpmath (on the first batch's subsample only: same distribution)
-        if mp_done is None:
+        t_spg, _ = time_py(sp_gamma_grad, a_np[subg])
+        if mp_ref is None:  # accuracy against mpmath on the first batch's subsample (same distribution)
             idx = sub[:n_mp]
             g_mp = [mp_gamma(a_np[i], g_sp[k]) for k, i in enumerate(idx)]
             d_mp = [mp_gamma_grad(a_np[i], g_mp[k]) for k, i in enumerate(idx)]
-            e_sp_g = relerr([g_sp[k] for k in range(len(idx))], g_mp)
-            e_jx_g = relerr(g_jax[idx], g_mp)
             gsp_idx = [sp_gamma_grad(float(a_np[i])) for i in idx]
-            e_sp_d = max(relerr([d[0] for d in gsp_idx], [d[0] for d in d_mp]),
-                         relerr([d[1] for d in gsp_idx], [d[1] for d in d_mp]))
-            e_jx_d = max(relerr(ga_jax[idx], [d[0] for d in d_mp]), relerr(gal_jax[idx], [d[1] for d in d_mp]))
+            e_sp_g = relerr([g_sp[k] for k in range(len(idx))], g_mp)
+            e_sp_d = max(relerr([d[j] for d in gsp_idx], [d[j] for d in d_mp]) for j in (0, 1))
+            mp_ref = (a_np[idx], g_mp, d_mp)
             for k, i in enumerate(idx):
-                acc_rows.append(dict(quantity="gamma", point=f"a={a_np[i]!r}", mpmath=mp.nstr(g_mp[k], 20),
-                                     scipy_relerr=abs(g_sp[k] - float(g_mp[k])) / abs(float(g_mp[k])),
-                                     jax_relerr=abs(g_jax[i] - float(g_mp[k])) / abs(float(g_mp[k]))))
-                for j, nm in enumerate(("dgamma/da", "dgamma/dalpha")):
-                    r = float(d_mp[k][j])
-                    acc_rows.append(dict(quantity=nm, point=f"a={a_np[i]!r}", mpmath=mp.nstr(d_mp[k][j], 20),
-                                         scipy_relerr=abs(gsp_idx[k][j] - r) / abs(r),
-                                         jax_relerr=abs((ga_jax, gal_jax)[j][i] - r) / abs(r)))
-            mp_done = (e_sp_g, e_jx_g, e_sp_d, e_jx_d)
-            print(f"  accuracy vs mpmath ({len(idx)} pts): gamma scipy {e_sp_g:.2g} jax {e_jx_g:.2g}; "
-                  f"grad scipy-FD {e_sp_d:.2g} jax {e_jx_d:.2g}", flush=True)
-        e_sp_g, e_jx_g, e_sp_d, e_jx_d = mp_done
-        # sanity: jax agrees with scipy on the whole timed subsample
-        agree = relerr(g_jax[sub], g_sp)
-        rows.append(dict(quantity="gamma", batch=n, jax_per_point=t_f / n, jax_compile=c_f, scipy_per_point=t_sp,
-                         scipy_points_timed=len(sub), ratio=t_sp / (t_f / n), jax_relerr=e_jx_g,
-                         scipy_relerr=e_sp_g, jax_vs_scipy_maxrel=agree))
-        rows.append(dict(quantity="grad(a,alpha)", batch=n, jax_per_point=t_g / n, jax_compile=c_g,
-                         scipy_per_point=t_spg, scipy_points_timed=len(subg), ratio=t_spg / (t_g / n),
-                         jax_relerr=e_jx_d, scipy_relerr=e_sp_d, grad_over_forward=t_g / t_f))
-        print(f"gamma n={n}: jax {t_f / n:.3g} s/pt (compile {c_f:.1f} s), scipy {t_sp:.3g} s/pt "
-              f"[{len(sub)} pts], ratio {t_sp / (t_f / n):.0f}; jax-vs-scipy {agree:.2g}", flush=True)
-        print(f"grad  n={n}: jax {t_g / n:.3g} s/pt (compile {c_g:.1f} s, grad/fwd {t_g / t_f:.2f}), "
-              f"scipy-FD {t_spg:.3g} s/pt [{len(subg)} pts], ratio {t_spg / (t_g / n):.0f}", flush=True)
+                acc_rows.append(dict(quantity="gamma", rule="scipy", point=f"a={a_np[i]!r}", mpmath=mp.nstr(g_mp[k], 20),
+                                     scipy_relerr=abs(g_sp[k] - float(g_mp[k])) / abs(float(g_mp[k]))))
+        for rule in rules:
+            fwd, grad = fns[rule]
+            c_f, t_f = time_jax(fwd, a, ALPHA, repeats=3 if n < 10**5 else 1)
+            c_g, t_g = time_jax(grad, a, ALPHA, repeats=3 if n < 10**5 else 1)
+            g_jax = np.asarray(fwd(a, ALPHA))
+            a_mp, g_mp, d_mp = mp_ref
+            g_j = np.asarray(fwd(jnp.asarray(a_mp), ALPHA))
+            d_j = [np.asarray(v) for v in grad(jnp.asarray(a_mp), ALPHA)]
+            e_jx_g = relerr(g_j, g_mp)
+            e_jx_d = max(relerr(d_j[j], [d[j] for d in d_mp]) for j in (0, 1))
+            if n == batches[0]:
+                for k in range(len(a_mp)):
+                    acc_rows.append(dict(quantity="gamma", rule=rule, point=f"a={a_mp[k]!r}",
+                                         mpmath=mp.nstr(g_mp[k], 20),
+                                         jax_relerr=abs(g_j[k] - float(g_mp[k])) / abs(float(g_mp[k]))))
+                print(f"  [{rule}] accuracy vs mpmath ({len(a_mp)} pts): gamma scipy {e_sp_g:.2g} jax {e_jx_g:.2g}; "
+                      f"grad scipy-FD {e_sp_d:.2g} jax {e_jx_d:.2g}", flush=True)
+            agree = relerr(g_jax[sub], g_sp)  # sanity: jax agrees with scipy on the whole timed subsample
+            rows.append(dict(quantity="gamma", rule=rule, batch=n, jax_per_point=t_f / n, jax_compile=c_f,
+                             scipy_per_point=t_sp, scipy_points_timed=len(sub), ratio=t_sp / (t_f / n),
+                             jax_relerr=e_jx_g, scipy_relerr=e_sp_g, jax_vs_scipy_maxrel=agree))
+            rows.append(dict(quantity="grad(a,alpha)", rule=rule, batch=n, jax_per_point=t_g / n, jax_compile=c_g,
+                             scipy_per_point=t_spg, scipy_points_timed=len(subg), ratio=t_spg / (t_g / n),
+                             jax_relerr=e_jx_d, scipy_relerr=e_sp_d, grad_over_forward=t_g / t_f))
+            print(f"gamma [{rule}] n={n}: jax {t_f / n:.3g} s/pt (compile {c_f:.1f} s), scipy {t_sp:.3g} s/pt "
+                  f"[{len(sub)} pts], ratio {t_sp / (t_f / n):.0f}; jax-vs-scipy {agree:.2g}", flush=True)
+            print(f"grad  [{rule}] n={n}: jax {t_g / n:.3g} s/pt (compile {c_g:.1f} s, grad/fwd {t_g / t_f:.2f}), "
+                  f"scipy-FD {t_spg:.3g} s/pt [{len(subg)} pts], ratio {t_spg / (t_g / n):.0f}", flush=True)
 
     # ---------------------------------------------------------------- chi(a) (impurity)
-    try:
-        chi_fn = make_jax_chi()
-        have_imp = True
-    except (ImportError, AttributeError) as exc:
-        print(f"# chi skipped: solve_impurity not available ({exc})")
-        have_imp = False
-    if have_imp:
-        n_sub_chi = 2 if quick else 6
-        chi_done = None
-        for n in batches:
-            a_np = rng.uniform(a_lo, A_MAX, n)
-            a = jnp.asarray(a_np)
+    chi_fns = {rule: make_jax_chi(rule) for rule in rules}
+    n_sub_chi = 2 if quick else 6
+    chi_ref = None
+    for n in batches:
+        a_np = rng.uniform(a_lo, A_MAX, n)
+        a = jnp.asarray(a_np)
+        sub = np.arange(min(n, n_sub_chi)) if n <= 10 else rng.choice(n, n_sub_chi, replace=False)
+        t_sc, chi_sp = time_py(sp_chi, a_np[sub])
+        if chi_ref is None:
+            idx = sub[: (1 if quick else 2)]
+            c_mp = [mp_chi(a_np[i], mp_gamma(a_np[i], sp_gamma(float(a_np[i]))), chi_sp[k]) for k, i in enumerate(idx)]
+            e_sp_c = relerr([chi_sp[k] for k in range(len(idx))], c_mp)
+            chi_ref = (a_np[idx], c_mp)
+            for k, i in enumerate(idx):
+                acc_rows.append(dict(quantity="chi", rule="scipy", point=f"a={a_np[i]!r}", mpmath=mp.nstr(c_mp[k], 20),
+                                     scipy_relerr=abs(chi_sp[k] - float(c_mp[k])) / float(c_mp[k])))
+        for rule in rules:
+            chi_fn = chi_fns[rule]
             c_c, t_c = time_jax(chi_fn, a, ALPHA, repeats=3 if n < 10**5 else 1)
             chi_jax = np.asarray(chi_fn(a, ALPHA))
-            sub = np.arange(min(n, n_sub_chi)) if n <= 10 else rng.choice(n, n_sub_chi, replace=False)
-            t_sc, chi_sp = time_py(sp_chi, a_np[sub])
-            if chi_done is None:
-                i = sub[0]
-                g_mp = mp_gamma(a_np[i], sp_gamma(float(a_np[i])))
-                c_mp = mp_chi(a_np[i], g_mp, chi_sp[0])
-                e_sp_c = abs(chi_sp[0] - float(c_mp)) / float(c_mp)
-                e_jx_c = abs(chi_jax[i] - float(c_mp)) / float(c_mp)
-                acc_rows.append(dict(quantity="chi", point=f"a={a_np[i]!r}", mpmath=mp.nstr(c_mp, 20),
-                                     scipy_relerr=e_sp_c, jax_relerr=e_jx_c))
-                chi_done = (e_sp_c, e_jx_c)
-            e_sp_c, e_jx_c = chi_done
+            a_mp, c_mp = chi_ref
+            c_j = np.asarray(chi_fn(jnp.asarray(a_mp), ALPHA))
+            e_jx_c = relerr(c_j, c_mp)
+            if n == batches[0]:
+                for k in range(len(a_mp)):
+                    acc_rows.append(dict(quantity="chi", rule=rule, point=f"a={a_mp[k]!r}", mpmath=mp.nstr(c_mp[k], 20),
+                                         jax_relerr=abs(c_j[k] - float(c_mp[k])) / float(c_mp[k])))
             agree = relerr(chi_jax[sub], chi_sp)
-            rows.append(dict(quantity="chi", batch=n, jax_per_point=t_c / n, jax_compile=c_c, scipy_per_point=t_sc,
-                             scipy_points_timed=len(sub), ratio=t_sc / (t_c / n), jax_relerr=e_jx_c,
-                             scipy_relerr=e_sp_c, jax_vs_scipy_maxrel=agree))
-            print(f"chi   n={n}: jax {t_c / n:.3g} s/pt (compile {c_c:.1f} s), scipy {t_sc:.3g} s/pt "
+            rows.append(dict(quantity="chi", rule=rule, batch=n, jax_per_point=t_c / n, jax_compile=c_c,
+                             scipy_per_point=t_sc, scipy_points_timed=len(sub), ratio=t_sc / (t_c / n),
+                             jax_relerr=e_jx_c, scipy_relerr=e_sp_c, jax_vs_scipy_maxrel=agree))
+            print(f"chi   [{rule}] n={n}: jax {t_c / n:.3g} s/pt (compile {c_c:.1f} s), scipy {t_sc:.3g} s/pt "
                   f"[{len(sub)} pts], ratio {t_sc / (t_c / n):.0f}; jax-vs-scipy {agree:.2g}", flush=True)
 
     # ---------------------------------------------------------------- output
-    keys = ["quantity", "batch", "jax_per_point", "jax_compile", "scipy_per_point", "scipy_points_timed", "ratio",
+    keys = ["quantity", "rule", "batch", "jax_per_point", "jax_compile", "scipy_per_point", "scipy_points_timed", "ratio",
             "jax_relerr", "scipy_relerr", "jax_vs_scipy_maxrel", "grad_over_forward"]
     with open(os.path.join(args.out, "vs_scipy.csv"), "w", newline="") as fh:
         fh.write(f"# {info}\n")
@@ -476,16 +482,16 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
     with open(os.path.join(args.out, "vs_scipy_accuracy.csv"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, ["quantity", "point", "mpmath", "scipy_relerr", "jax_relerr"])
+        w = csv.DictWriter(fh, ["quantity", "rule", "point", "mpmath", "scipy_relerr", "jax_relerr"])
         w.writeheader()
         w.writerows(acc_rows)
 
     print()
-    print("| quantity | batch | jaxcouette s/pt | compile s | SciPy s/pt (pts timed) | ratio | rel. err jax | rel. err SciPy | grad/fwd |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| quantity | rule | batch | jaxcouette s/pt | compile s | SciPy s/pt (pts timed) | ratio | rel. err jax | rel. err SciPy | grad/fwd |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         gf = r.get("grad_over_forward")
-        print(f"| {r['quantity']} | {r['batch']:.0e} | {r['jax_per_point']:.3g} | {r['jax_compile']:.1f} | "
+        print(f"| {r['quantity']} | {r['rule']} | {r['batch']:.0e} | {r['jax_per_point']:.3g} | {r['jax_compile']:.1f} | "
               f"{r['scipy_per_point']:.3g} ({r['scipy_points_timed']}) | {r['ratio']:.0f}× | {r['jax_relerr']:.1e} | "
               f"{r['scipy_relerr']:.1e} | {'' if gf is None else f'{gf:.2f}'} |")
 
@@ -495,14 +501,20 @@ def main(argv=None):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig, ax = plt.subplots(figsize=(7.5, 5))
+        labels = {"gamma": "γ(a)", "grad(a,alpha)": "∇γ (a, α)", "chi": "χ(a)", "F00": "F₀,₀"}
         for q, mk in (("gamma", "o"), ("grad(a,alpha)", "s"), ("chi", "^"), ("F00", "x")):
-            rs = [r for r in rows if r["quantity"] == q]
-            if not rs:
-                continue
-            b = [r["batch"] for r in rs]
-            (ln,) = ax.loglog(b, [r["jax_per_point"] for r in rs], mk + "-", label=f"jaxcouette {q}")
-            ax.loglog(b, [r["scipy_per_point"] for r in rs], mk + "--", color=ln.get_color(), label=f"SciPy {q}")
+            color = None
+            for rule, ls in zip(rules, ("-", ":", "-.")):
+                rs = [r for r in rows if r["quantity"] == q and r["rule"] == rule]
+                if not rs:
+                    continue
+                b = [r["batch"] for r in rs]
+                (ln,) = ax.loglog(b, [r["jax_per_point"] for r in rs], mk + ls, color=color,
+                                  label=f"jaxcouette {labels[q]} [{rule}]")
+                color = ln.get_color()
+            ax.loglog(b, [r["scipy_per_point"] for r in rs], mk + "--", color=color, mfc="none",
+                      label=f"SciPy {labels[q]}")
         ax.set_xlabel("batch size")
         ax.set_ylabel("time per point [s]")
         ax.set_title(f"jaxcouette vs SciPy quad+brentq ({os.cpu_count()} CPU cores, shared)")

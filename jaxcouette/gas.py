@@ -227,7 +227,7 @@ def _gamma_solve(params, rule):
     a2 = a**2
     ath2 = _threshold_a2(z)
     upper = a2 >= ath2
-    nodes = jax.lax.stop_gradient(_a2_nodes(z, rule))
+    nodes = _a2_nodes(z, rule)
     f = lambda g: _a2_from_nodes(g, z, nodes) - a2
     # upper branch: [0, hi] with hi = (a² − a_th²)/3, which brackets by the slope bound above;
     # otherwise hi is doubled until f(hi) >= 0 (evaluations only for elements that need it).

@@ -48,6 +48,9 @@ __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
 
 # log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
 _CHI_SPAN = 1e4
+# bracket scan in log χ: quadrature rule and the padding of the bracket it returns
+_SCAN_RULE = get_rule("fast")
+_SCAN_PAD = 1e-3
 
 
 class ImpuritySolution(NamedTuple):
@@ -134,7 +137,8 @@ def _chi_solve(params, model, rule):
     1. χ₀ from the F-free equation R₀(χ) = χ/τ − 1/(1+z̃) − (2/3)ã²/(1+z̃)³ (R at γ̃ = 0, exact at
        threshold; a cheap 64-point scan + Newton).
     2. R on χ₀·e^{±(0.05, 0.2, 0.6, 2, 6, 40)} (clipped to the interval, so the ends are always
-       included): first − → + sign change, then Newton–bisection started at the secant point.
+       included), evaluated with the 64-node "fast" rule: first − → + sign change; the bracket is
+       padded by 1e-3 in log χ, then Newton–bisection with ``rule`` from the secant point.
     """
     a, gamma, alpha, alpha12, mu, omega = params
     u_lo, u_hi = _chi_bounds(params, model)
@@ -156,9 +160,14 @@ def _chi_solve(params, model, rule):
     offs = np.array([-40.0, -6.0, -2.0, -0.6, -0.2, -0.05, 0.0, 0.05, 0.2, 0.6, 2.0, 6.0, 40.0])
     loc = jnp.clip(u0[..., None] + jnp.asarray(offs), u_lo[..., None], u_hi[..., None])
     p_b = lambda grid: tuple(jnp.broadcast_to(p[..., None], grid.shape) for p in params)
-    lo, hi, flo, fhi, found = _first_sign_change(loc, _residual_core(jnp.exp(loc), p_b(loc), model, rule))
+    # The scan only locates the bracket: it runs on the cheap "fast" rule (its F error, <= 2.5e-5,
+    # moves the root by far less than the padding below); the root itself uses `rule`.
+    R_scan = _residual_core(jnp.exp(loc), p_b(loc), model, _SCAN_RULE)
+    lo, hi, flo, fhi, found = _first_sign_change(loc, R_scan)
     x0 = lo - flo * (hi - lo) / (fhi - flo)
     x0 = jnp.where(jnp.isfinite(x0), x0, 0.5 * (lo + hi))
+    lo = jnp.maximum(lo - _SCAN_PAD, u_lo)
+    hi = jnp.minimum(hi + _SCAN_PAD, u_hi)
     u = newton_bisect(f, lo, hi, x0)
     return jnp.where(found, jnp.exp(u), jnp.nan)
 

@@ -70,7 +70,9 @@ class GaussLaguerre:
 @functools.lru_cache(maxsize=None)
 def _log_trapezoid_nodes(n, u_min, u_max):
     u = np.linspace(u_min, u_max, n)
-    h = u[1] - u[0]
+    # the step from the interval, not as u[1] - u[0]: that difference of two O(14) numbers carries
+    # a relative error ~1e-14, which scaled every integral by the same factor
+    h = (u_max - u_min) / (n - 1)
     x = np.exp(u)
     W = h * x * np.exp(-x)
     W[0] *= 0.5
