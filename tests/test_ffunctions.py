@@ -225,3 +225,13 @@ def test_bad_input():
         jc.F0m(jnp.float32(0.1), 0.2, 0)
     # under jit: NaN propagates, no error
     assert np.isnan(jax.jit(lambda y: jc.F0m(y, 0.25, 1))(jnp.nan))
+
+
+@pytest.mark.parametrize("n", [128, 192, 256, 320])
+def test_log_trapezoid_no_scale_error(n):
+    """Regression: the trapezoid step was computed as u[1] - u[0] from rounded nodes, a relative
+    error ~1e-14 that scaled every integral alike (1.2e-14 at 256 nodes, growing with n).
+    At a generic y > 0 point every node count must now agree with 30-digit mpmath to a few ulp."""
+    r = mpr.F(0, 4, 1.0, 0.5)
+    v = float(jc.F0m(1.0, 0.5, 4, rule=jc.LogTrapezoid(n)))
+    assert abs(v - r) <= 1e-15 * abs(r), abs(v - r) / abs(r)
