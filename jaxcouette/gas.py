@@ -42,7 +42,7 @@ from .basic import gaussian_averages, sigma_kernel
 from .ffunctions import f_moments, heat_flux_integrals
 from .presets import get_model
 from .quadrature import get_rule
-from ._batching import bucketed, chunked, lift_to
+from ._batching import bucket_size, bucketed, chunked, lift_to
 from .roots import golden_min, implicit_root, newton_bisect
 
 __all__ = [
@@ -58,6 +58,8 @@ __all__ = [
 # Critical-point scan: geometric grid of gamma in [-G_MAX(z), -G_MIN].
 _SCAN_POINTS = 96
 _G_MIN = 1e-4
+_GOLDEN_ITERS = 48  # golden-section steps: bracket / 1e10
+_CRITICAL_NEWTON = 3  # then Newton steps on ∂γ a² = 0 (or a² = 0)
 
 
 class GasSolution(NamedTuple):
@@ -190,7 +192,21 @@ def _critical(z, rule):
         v = _a2(g, lift_to(z, g), rule)
         return jnp.where(lift_to(is_zero, g), jnp.abs(v), v)
 
-    g_best, h_best = golden_min(h, lo, hi, iters=80)
+    g_best, h_best = golden_min(h, lo, hi, iters=_GOLDEN_ITERS)
+    # Comparing values locates the minimum of a flat function only to ~sqrt(eps) (1e-9 in γ_c):
+    # Newton on the stationarity condition ∂γ a² = 0 (kind "min") or on a² = 0 (kind "zero"),
+    # started from the golden-section estimate, brings either to rounding level.
+    a2_fn = lambda g: _a2(g, z, rule)
+
+    def newton(_, g):
+        one = jnp.ones_like(g)
+        (v, s), (_, ds) = jax.jvp(lambda x: jax.jvp(a2_fn, (x,), (one,)), (g,), (one,))
+        num, den = jnp.where(is_zero, v, s), jnp.where(is_zero, s, ds)
+        step = jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
+        return jnp.clip(g - step, lo, hi)
+
+    g_best = jax.lax.fori_loop(0, _CRITICAL_NEWTON, newton, g_best)
+    h_best = jnp.where(is_zero, 0.0, a2_fn(g_best))
     gc = jnp.where(found, g_best, -g_max)
     a2c = jnp.where(is_zero | ~found, 0.0, h_best)
     elastic = z == 0
@@ -288,15 +304,49 @@ def gas_rheology(gamma, a, z, *, rule="default"):
     )
 
 
+def _critical_safe(z, rule):
+    """(γ_c, a_c²) at ``z`` inside a trace; invalid z get a placeholder (their solves are NaN).
+
+    It only bounds the bracket of the γ < 0 branch: no derivative flows through it.
+    """
+    z = jnp.asarray(z, dtype=float)
+    ok = (z >= 0) & jnp.isfinite(z)
+    return jax.lax.stop_gradient(_critical(jnp.where(ok, z, 0.25), rule))
+
+
+def critical_for(z, rule):
+    """(γ_c, a_c²) for concrete ``z`` (any shape), computed once per distinct value.
+
+    A sweep in a at fixed z, or a grid a × α, then pays for as many critical points as there are
+    distinct z — not one per point — and the search compiles once per bucket of distinct values,
+    separately from (and shared by) every solve program.
+    """
+    z = np.asarray(z, dtype=float)
+    flat = z.ravel()
+    zu, inv = np.unique(flat, return_inverse=True)
+    nb = bucket_size(zu.size)
+    zp = np.concatenate([zu, np.full(nb - zu.size, zu[-1])])
+    gc, a2c = _critical_safe_jit(jnp.asarray(zp), get_rule(rule))
+    take = lambda v: jnp.asarray(np.asarray(v)[: zu.size][inv].reshape(z.shape))
+    return take(gc), take(a2c)
+
+
+_critical_safe_jit = jax.jit(_critical_safe, static_argnums=1)
+
+
+def gas_with_critical(a, z, gc, a2c, rule):
+    """Unchecked, traceable gas solve for given (a, z) and critical points (γ_c, a_c²) of z."""
+    return chunked(functools.partial(_gas_block, rule=rule), (a, z, gc, a2c))
+
+
+_solve_gas_given_critical = jax.jit(gas_with_critical, static_argnums=4)
+
+
 @functools.partial(jax.jit, static_argnums=2)
 def _solve_gas_core(a, z, rule):
-    a = jnp.asarray(a, dtype=float)
-    z0 = jnp.asarray(z, dtype=float)
-    # The critical point depends on z only: computed before broadcasting, so that a sweep in a
-    # at fixed z pays for it once. It only bounds the bracket (no derivative flows through it).
-    z0_ok = (z0 >= 0) & jnp.isfinite(z0)
-    gc, a2c = jax.lax.stop_gradient(_critical(jnp.where(z0_ok, z0, 0.25), rule))
-    return chunked(functools.partial(_gas_block, rule=rule), (a, z0, gc, a2c))
+    """Traced entry: the critical point on the unbroadcast z (a sweep in a at fixed z pays once)."""
+    gc, a2c = _critical_safe(z, rule)
+    return gas_with_critical(a, z, gc, a2c, rule)
 
 
 def _gas_block(a, z, gc, a2c, rule):
@@ -394,7 +444,8 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
         check_range("a", a, 0.0, None)
     zz = resolve_z(alpha, z, model, check=check)
     if concrete:
-        sol = bucketed(_solve_gas_core, (a, zz), get_rule(rule))
+        gc, a2c = critical_for(zz, rule)
+        sol = bucketed(_solve_gas_given_critical, (a, zz, gc, a2c), get_rule(rule))
     else:
         sol = _solve_gas_core(a, zz, get_rule(rule))
     if concrete and errors == "raise":

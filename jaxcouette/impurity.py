@@ -38,7 +38,7 @@ import numpy as np
 from ._config import check_float64, is_concrete
 from ._validate import check_range
 from .ffunctions import f_moments
-from .gas import GasSolution, _solve_gas_core, gas_rheology
+from .gas import GasSolution, _critical_safe, critical_for, gas_rheology, gas_with_critical
 from .presets import get_model
 from .quadrature import get_rule
 from ._batching import bucketed, chunked, lift_to
@@ -176,9 +176,9 @@ def _chi_residual(chi, params, model, rule):
     return _residual_core(chi, params, model, rule)
 
 
-@functools.partial(jax.jit, static_argnums=(6, 7))
-def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, model, rule):
-    gas = _solve_gas_core(a, gas_z, rule)
+@functools.partial(jax.jit, static_argnums=(8, 9))
+def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, gc, a2c, model, rule):
+    gas = gas_with_critical(a, gas_z, gc, a2c, rule)
     block = functools.partial(_impurity_block, model=model, rule=rule)
     imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.converged))
     return ImpuritySolution(**imp, gas=gas)
@@ -275,9 +275,9 @@ def solve_impurity(
     gas_z = jnp.where((alpha_a > 0) & (alpha_a <= 1), m.z(alpha_a), jnp.nan)
     args = (a, alpha, alpha12, mass_ratio, size_ratio, gas_z)
     if concrete:
-        sol = bucketed(_solve_impurity_core, args, m, get_rule(rule))
+        sol = bucketed(_solve_impurity_core, args + critical_for(gas_z, rule), m, get_rule(rule))
     else:
-        sol = _solve_impurity_core(*args, m, get_rule(rule))
+        sol = _solve_impurity_core(*args, *_critical_safe(gas_z, get_rule(rule)), m, get_rule(rule))
     if concrete and errors == "raise":
         gconv = np.asarray(sol.gas.converged)
         if not np.all(gconv):

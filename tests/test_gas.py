@@ -63,8 +63,23 @@ def test_threshold_table():
         assert abs(float(jc.threshold_slope(z)) - r["S_th"]) < 1e-8 * r["S_th"]
         if r["gamma_c"] is not None:
             gc, ac = jc.critical_point(z)
+            # the spec's γ_c carry ~1e-9 absolute errors (two rows with the same z = 0.25 differ by
+            # 2.2e-9); a_c (a flat minimum value) is accurate
             assert abs(float(gc) - r["gamma_c"]) < 3e-9
-            assert abs(float(ac) - r["a_c"]) < 1e-9
+            assert abs(float(ac) - r["a_c"]) < 1e-11
+
+
+@pytest.mark.parametrize("z", [0.1, 0.25, 0.5, 0.8333333333333334, 2.0])
+def test_critical_point_is_stationary(z):
+    """γ_c is where ∂γ a² = 0 (refined by Newton after the golden section: to ~1e-13, not the
+    ~1e-9 that comparing values of a flat function gives); default and precise rules agree."""
+    gc, ac = jc.critical_point(z)
+    gcp, acp = jc.critical_point(z, rule="precise")
+    slope = jax.jvp(lambda g: jc.gas_a2(g, z), (gc,), (jnp.ones_like(gc),))[1]
+    curv = jax.jvp(lambda g: jax.jvp(lambda x: jc.gas_a2(x, z), (g,), (jnp.ones_like(g),))[1], (gc,), (jnp.ones_like(gc),))[1]
+    assert float(curv) > 0
+    assert abs(float(slope)) / float(curv) < 1e-12  # Newton distance to the true stationary point
+    assert abs(float(gc - gcp)) < 1e-12 and abs(float(ac - acp)) < 1e-13
 
 
 def test_exact_threshold_values():
@@ -219,3 +234,25 @@ def test_nan_policy_under_jit():
     for a, al in ((-1.0, 0.5), (1.0, 1.5), (jnp.nan, 0.5), (1.0, jnp.inf)):
         s = f(a, al)
         assert not bool(s.converged) and np.isnan(s.gamma) and np.isnan(s.eta)
+
+
+def test_critical_for_dedupes_and_matches_critical_point():
+    """Concrete solves compute (γ_c, a_c²) once per distinct z (outside the solve programs):
+    same values as critical_point element by element, NaN/negative z get a placeholder."""
+    from jaxcouette.gas import critical_for
+
+    z = np.array([[0.25, 0.1, 0.25], [0.5, 0.1, 0.25]])
+    gc, a2c = critical_for(z, "default")
+    assert gc.shape == z.shape
+    for zi, g, a2 in zip(z.ravel(), np.asarray(gc).ravel(), np.asarray(a2c).ravel()):
+        g_ref, a_ref = jc.critical_point(zi)
+        assert g == float(g_ref) and abs(a2 - float(a_ref) ** 2) <= 1e-16
+    gc, a2c = critical_for(np.array([0.25, np.nan, -1.0]), "default")
+    assert np.all(np.isfinite(np.asarray(gc)))
+    # a concrete grid a x z agrees with the traced (jit) path, which computes them inline
+    a = np.linspace(0.7, 2.0, 5)[:, None]
+    zs = np.array([0.1, 0.25, 0.5])[None, :]
+    conc = jc.solve_gas(a, z=zs, errors="nan")
+    jit = jax.jit(lambda a, z: jc.solve_gas(a, z=z, errors="nan"))(a, zs)
+    np.testing.assert_allclose(np.asarray(conc.gamma), np.asarray(jit.gamma), rtol=1e-14, atol=1e-17)
+    np.testing.assert_allclose(np.asarray(conc.a_c), np.asarray(jit.a_c), rtol=1e-14)

@@ -1,0 +1,88 @@
+"""Where the time of a γ(a) solve goes: cost per quadrature node of each ingredient, and the
+Newton iteration counts (the numbers quoted in README_BENCH.md §2).
+
+Usage: python benchmarks/profile.py [--n 4096]
+"""
+import argparse
+import os
+import platform
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from jax.scipy.special import dawsn, erfcx  # noqa: E402
+
+import jaxcouette as jc  # noqa: E402
+from jaxcouette import basic, gas, roots  # noqa: E402
+
+
+def per_node(f, x, repeats=5):
+    f = jax.jit(f)
+    jax.block_until_ready(f(x))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(x))
+        best = min(best, time.perf_counter() - t0)
+    return best / x.size * 1e9
+
+
+def newton_counts(n, rule="default", **kw):
+    z = jnp.asarray(0.25)
+    gc, a2c = gas._critical(z, gas.get_rule(rule))
+    a = jnp.asarray(np.random.default_rng(0).uniform(1.02 * float(jnp.sqrt(a2c)), 2.5, n))
+    zz = jnp.full_like(a, 0.25)
+    a2, ath2 = a**2, gas._threshold_a2(zz)
+    nodes = gas._a2_nodes(zz, rule)
+    f = lambda g: gas._a2_from_nodes(g, zz, nodes) - a2
+    upper = a2 >= ath2
+    lo = jnp.where(upper, 0.0, gc)
+    hi = jnp.where(upper, jnp.maximum((a2 - ath2) / 3.0, 1e-3), 0.0)
+    x0 = (a2 - ath2) / gas._slope0_closed(zz)
+    _, its = jax.jit(lambda: roots.newton_bisect(f, lo, hi, x0, return_iterations=True, **kw))()
+    return np.asarray(its)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=4096)
+    args = ap.parse_args(argv)
+    print(f"# machine: {platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__}")
+    # psi = (x - 3.5)/10 below: both signs, ~3 % of the nodes in the series range |psi| < 0.01
+    x = jnp.asarray(np.random.default_rng(0).uniform(0.1, 7.0, (1024, 128)))
+    c = basic._SERIES["Phi2m1"]
+    rows = [
+        ("erfcx", lambda x: erfcx(x)),
+        ("dawsn", lambda x: dawsn(x)),
+        ("exp", jnp.exp),
+        (f"Horner, {len(c)} terms (unrolled)", lambda x: basic._horner(c, -x * 1e-3)),
+        ("sigma kernel", lambda x: basic.sigma_kernel(x, 0.25)),
+        ("averages A-1, Phi2-1", lambda x: basic.gaussian_averages((x - 3.5) * 0.1, ("Am1", "Phi2m1"))),
+        ("averages A-1, Phi2-1 + JVP", lambda x: jax.jvp(
+            lambda p: basic.gaussian_averages(p, ("Am1", "Phi2m1")), ((x - 3.5) * 0.1,), (jnp.ones_like(x),))),
+    ]
+    print("| ingredient | ns per node |")
+    print("|---|---|")
+    for name, f in rows:
+        print(f"| {name} | {per_node(f, x):.1f} |")
+    its = newton_counts(args.n)
+    old = newton_counts(args.n, ftol=0.0, accept=0.0)
+    print()
+    print(f"Newton iterations per point ({args.n} shear rates, z = 0.25, both branches):")
+    print(f"  stopping rule now (quadratic-convergence + residual test): mean {its.mean():.2f}, max {its.max()}")
+    print(f"  step test only (|step| <= 4e-16|x|):                     mean {old.mean():.2f}, max {old.max()}, "
+          f"{np.mean(old >= 60) * 100:.1f} % at the 60-iteration cap")
+    a = jnp.asarray(np.random.default_rng(1).uniform(0.63, 2.5, args.n))
+    for rule in ("fast", "default", "precise"):
+        f = jax.jit(lambda a, rule=rule: jc.solve_gas(a, alpha=0.5, rule=rule, errors="nan").gamma)
+        jax.block_until_ready(f(a))
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(a))
+        print(f"  solve_gas γ only [{rule}]: {(time.perf_counter() - t0) / args.n * 1e6:.1f} µs per point")
+
+
+if __name__ == "__main__":
+    main()
