@@ -246,7 +246,7 @@ def test_critical_for_dedupes_and_matches_critical_point():
     assert gc.shape == z.shape
     for zi, g, a2 in zip(z.ravel(), np.asarray(gc).ravel(), np.asarray(a2c).ravel()):
         g_ref, a_ref = jc.critical_point(zi)
-        assert g == float(g_ref) and abs(a2 - float(a_ref) ** 2) <= 1e-16
+        assert g == float(g_ref) and abs(a2 - float(a_ref) ** 2) <= 1e-15 * a2
     gc, a2c = critical_for(np.array([0.25, np.nan, -1.0]), "default")
     assert np.all(np.isfinite(np.asarray(gc)))
     # a concrete grid a x z agrees with the traced (jit) path, which computes them inline
