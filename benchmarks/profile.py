@@ -55,7 +55,8 @@ def main(argv=None):
     x = jnp.asarray(np.random.default_rng(0).uniform(0.1, 7.0, (1024, 128)))
     c = basic._SERIES["Phi2m1"]
     rows = [
-        ("erfcx", lambda x: erfcx(x)),
+        ("erfcx (jax.scipy)", lambda x: erfcx(x)),
+        ("erfcx (Cody, used by A)", lambda x: basic._erfcx_pos(x)),
         ("dawsn", lambda x: dawsn(x)),
         ("exp", jnp.exp),
         (f"Horner, {len(c)} terms (unrolled)", lambda x: basic._horner(c, -x * 1e-3)),

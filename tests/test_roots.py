@@ -40,7 +40,7 @@ def test_newton_residual_tolerance_stops_in_rounding_noise():
 
 def test_gas_newton_iterations_bounded():
     """Regression: with a pure step test (|step| <= 4e-16|γ|) the γ Newton bounced in rounding noise
-    and 6.5 % of random shear rates hit the 60-iteration cap (mean 11.6); the chunk holding such a
+    and 6.5-9 % of random shear rates hit the 60-iteration cap (mean 12); the chunk holding such a
     point paid 60 iterations for all its points. Now every point stops within 8 (mean ≈ 4)."""
     z = jnp.asarray(0.25)
     rule = gas.get_rule("default")
