@@ -34,14 +34,8 @@ def newton_counts(n, rule="default", **kw):
     z = jnp.asarray(0.25)
     gc, a2c = gas._critical(z, gas.get_rule(rule))
     a = jnp.asarray(np.random.default_rng(0).uniform(1.02 * float(jnp.sqrt(a2c)), 2.5, n))
-    zz = jnp.full_like(a, 0.25)
-    a2, ath2 = a**2, gas._threshold_a2(zz)
-    nodes = gas._a2_nodes(zz, rule)
-    f = lambda g: gas._a2_from_nodes(g, zz, nodes) - a2
-    upper = a2 >= ath2
-    lo = jnp.where(upper, 0.0, gc)
-    hi = jnp.where(upper, jnp.maximum((a2 - ath2) / 3.0, 1e-3), 0.0)
-    x0 = (a2 - ath2) / gas._slope0_closed(zz)
+    f, lo, hi, x0, ftol = gas._gamma_bracket(a, jnp.full_like(a, 0.25), gc, rule)
+    kw = {"ftol": ftol, **kw}
     _, its = jax.jit(lambda: roots.newton_bisect(f, lo, hi, x0, return_iterations=True, **kw))()
     return np.asarray(its)
 

@@ -238,8 +238,8 @@ _SLOPE_SAFE_G = 10.0
 _SLOPE_SAFE_Z = 5.0
 
 
-def _gamma_solve(params, rule):
-    a, z, gc, a2c = params
+def _gamma_bracket(a, z, gc, rule):
+    """Residual ``f(γ) = a²(γ; z) − a²`` and the Newton inputs ``(lo, hi, x0, ftol)`` of γ(a)."""
     a2 = a**2
     ath2 = _threshold_a2(z)
     upper = a2 >= ath2
@@ -264,8 +264,14 @@ def _gamma_solve(params, rule):
     x0 = (a2 - ath2) / _slope0_closed(z)
     # residual at rounding level: a² and the F sums are O(max(a², a_th², 1)) with ~1e-16 errors
     ftol = 2e-16 * jnp.maximum(jnp.maximum(a2, ath2), 1.0)
+    return f, lo, hi, x0, ftol
+
+
+def _gamma_solve(params, rule):
+    a, z, gc, a2c = params
+    f, lo, hi, x0, ftol = _gamma_bracket(a, z, gc, rule)
     g = newton_bisect(f, lo, hi, x0, ftol=ftol)
-    exists = upper | (a2 >= a2c)
+    exists = (a**2 >= _threshold_a2(z)) | (a**2 >= a2c)
     return jnp.where(exists, g, jnp.nan)
 
 

@@ -50,20 +50,11 @@ def test_gas_newton_iterations_bounded():
     a = np.concatenate([rng.uniform(1.001 * float(jnp.sqrt(a2c)), 2.5, 512),
                         ath * (1 + np.array([-1e-9, -1e-12, 0.0, 1e-12, 1e-9])), [5.0, 20.0]])
     a = jnp.asarray(a)
-    zz = jnp.full_like(a, 0.25)
-    a2, ath2 = a**2, gas._threshold_a2(zz)
-    nodes = gas._a2_nodes(zz, rule)
-    f = lambda g: gas._a2_from_nodes(g, zz, nodes) - a2
-    upper = a2 >= ath2
-    lo = jnp.where(upper, 0.0, gc)
-    hi = jnp.where(upper, jnp.maximum((a2 - ath2) / 3.0, 1e-3), 0.0)
-    hi = jnp.where(a > 4, 400.0, hi)
-    x0 = (a2 - ath2) / gas._slope0_closed(zz)
-    ftol = 2e-16 * jnp.maximum(jnp.maximum(a2, ath2), 1.0)
+    f, lo, hi, x0, ftol = gas._gamma_bracket(a, jnp.full_like(a, 0.25), gc, rule)
     g, its = jax.jit(lambda: newton_bisect(f, lo, hi, x0, ftol=ftol, return_iterations=True))()
     its = np.asarray(its)
     assert its.max() <= 8 and its.mean() < 5.0, (its.max(), its.mean())
-    np.testing.assert_allclose(np.asarray(f(g)), 0.0, atol=1e-13 * float(jnp.max(a2)))
+    np.testing.assert_allclose(np.asarray(f(g)), 0.0, atol=1e-13 * float(jnp.max(a**2)))
     # the same roots as the public solver, to the rounding floor of γ (~eps a²/S absolute)
     np.testing.assert_allclose(np.asarray(g), np.asarray(jc.solve_gas(a, z=0.25).gamma), rtol=1e-13, atol=1e-15)
 
