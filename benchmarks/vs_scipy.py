@@ -199,35 +199,7 @@ def sp_chi(a, z=Z):
 mp.mp.dps = mp_reference.DPS
 
 
-def mp_F(k, m, y, z):
-    """F_{k,m} at 30 digits as an mpf (same integrand and breakpoints as tests/mp_reference.F)."""
-    y = mp.mpf(y)
-    z = mp.mpf(z)
-    if y == 0:
-        return mp.mpf(0)
-    b = 1 + z
-
-    def sig(w):
-        return w if z == 0 else 2 / z * (1 - mp.exp(-z * w / 2))
-
-    def g(w):
-        psi = y * sig(w) ** 2
-        if psi == 0:
-            return mp.mpf(0)
-        if abs(psi) < mp.mpf("1e-5"):
-            c = (lambda j: mp.fac2(2 * j - 1)) if k == 0 else (lambda j: mp.fac2(2 * j + 1))
-            val = mp.fsum(c(j) * (-psi) ** j for j in range(14))
-        else:
-            A = mp_reference._A(psi)
-            val = A if k == 0 else (1 - A) / psi
-        return mp.exp(-b * w) * w**m * (val - 1)
-
-    pts = {mp.mpf(0), mp.mpf("0.25"), mp.mpf(1), mp.mpf(4), mp.mpf(16), mp.mpf(64)}
-    w0 = 1 / mp.sqrt(2 * abs(y))
-    for f in (0.1, 0.3, 1, 3, 10):
-        if w0 * f < 64:
-            pts.add(w0 * f)
-    return mp.quad(g, sorted(pts) + [mp.inf])
+mp_F = mp_reference.F_mp  # F_{k,m} at 30 digits as an mpf
 
 
 def mp_a2(g, z):

@@ -224,11 +224,11 @@ def critical_point(z, *, rule="default"):
     """
     check_float64(z, names=("z",))
     check_range("z", z, 0.0, None)
-    gc, a2c = _critical_jit(jnp.asarray(z, dtype=float), get_rule(rule))
+    if is_concrete(z):  # the program solve_gas and solve_impurity use too (compiled once)
+        gc, a2c = critical_for(z, rule)
+    else:
+        gc, a2c = _critical(jnp.asarray(z, dtype=float), get_rule(rule))
     return gc, jnp.sqrt(a2c)
-
-
-_critical_jit = jax.jit(_critical, static_argnums=1)
 
 
 # ----------------------------------------------------------------------------- γ(a)

@@ -60,6 +60,11 @@ def _sigma(w, z):
 @functools.lru_cache(maxsize=None)
 def F(k, m, y, z):
     """F_{k,m}(y, z) (k = 0: A, k = 1: Phi2) to ~25 digits, returned as float."""
+    return float(F_mp(k, m, y, z))
+
+
+def F_mp(k, m, y, z):
+    """F_{k,m}(y, z) as an mpf at DPS digits (y, z may be mpf: used inside mpmath root finding)."""
     with mp.workdps(DPS):
         y = mp.mpf(y)
         z = mp.mpf(z)
@@ -84,4 +89,4 @@ def F(k, m, y, z):
                 if w0 * f < 64:
                     pts.add(w0 * f)
         pts = sorted(pts) + [mp.inf]
-        return float(mp.quad(g, pts))
+        return mp.quad(g, pts)
