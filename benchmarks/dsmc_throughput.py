@@ -9,7 +9,6 @@ Saves CSV files under --out (default out/).
 """
 import argparse
 import csv
-import math
 import os
 import platform
 import sys

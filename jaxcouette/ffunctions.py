@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._config import check_float64, is_concrete
+from ._config import check_float64
 from ._validate import check_finite, check_range
 from .basic import gaussian_averages, sigma_kernel
 from .quadrature import get_rule
