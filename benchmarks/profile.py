@@ -16,7 +16,10 @@ import numpy as np  # noqa: E402
 from jax.scipy.special import dawsn, erfcx  # noqa: E402
 
 import jaxcouette as jc  # noqa: E402
-from jaxcouette import basic, gas, roots  # noqa: E402
+from jaxcouette import roots, special  # noqa: E402
+from jaxcouette.critical import critical_core  # noqa: E402
+from jaxcouette.gas import gamma_bracket  # noqa: E402
+from jaxcouette.quadrature import get_rule  # noqa: E402
 
 
 def per_node(f, x, repeats=5):
@@ -32,9 +35,9 @@ def per_node(f, x, repeats=5):
 
 def newton_counts(n, rule="default", **kw):
     z = jnp.asarray(0.25)
-    gc, a2c = gas._critical(z, gas.get_rule(rule))
+    gc, a2c, _ = critical_core(z, get_rule(rule))
     a = jnp.asarray(np.random.default_rng(0).uniform(1.02 * float(jnp.sqrt(a2c)), 2.5, n))
-    f, lo, hi, x0, ftol = gas._gamma_bracket(a, jnp.full_like(a, 0.25), gc, rule)
+    f, lo, hi, x0, ftol = gamma_bracket(a, jnp.full_like(a, 0.25), gc, get_rule(rule))
     kw = {"ftol": ftol, **kw}
     _, its = jax.jit(lambda: roots.newton_bisect(f, lo, hi, x0, return_iterations=True, **kw))()
     return np.asarray(its)
@@ -47,17 +50,16 @@ def main(argv=None):
     print(f"# machine: {platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__}")
     # psi = (x - 3.5)/10 below: both signs, ~3 % of the nodes in the series range |psi| < 0.01
     x = jnp.asarray(np.random.default_rng(0).uniform(0.1, 7.0, (1024, 128)))
-    c = basic._SERIES["Phi2m1"]
     rows = [
         ("erfcx (jax.scipy)", lambda x: erfcx(x)),
-        ("erfcx (Cody, used by A)", lambda x: basic._erfcx_pos(x)),
+        ("erfcx (Cody, used by A)", lambda x: special.erfcx(x)),
         ("dawsn", lambda x: dawsn(x)),
         ("exp", jnp.exp),
-        (f"Horner, {len(c)} terms (unrolled)", lambda x: basic._horner(c, -x * 1e-3)),
-        ("sigma kernel", lambda x: basic.sigma_kernel(x, 0.25)),
-        ("averages A-1, Phi2-1", lambda x: basic.gaussian_averages((x - 3.5) * 0.1, ("Am1", "Phi2m1"))),
+        ("series branch only (|psi| < 0.01)", lambda x: special.gaussian_averages(x * 1e-3, ("Phi2m1",))),
+        ("sigma kernel", lambda x: special.sigma_kernel(x, 0.25)),
+        ("averages A-1, Phi2-1", lambda x: special.gaussian_averages((x - 3.5) * 0.1, ("Am1", "Phi2m1"))),
         ("averages A-1, Phi2-1 + JVP", lambda x: jax.jvp(
-            lambda p: basic.gaussian_averages(p, ("Am1", "Phi2m1")), ((x - 3.5) * 0.1,), (jnp.ones_like(x),))),
+            lambda p: special.gaussian_averages(p, ("Am1", "Phi2m1")), ((x - 3.5) * 0.1,), (jnp.ones_like(x),))),
     ]
     print("| ingredient | ns per node |")
     print("|---|---|")

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import os
 import platform
@@ -49,199 +50,62 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import mpmath as mp  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import integrate, optimize, special  # noqa: E402
 
 import jaxcouette as jc  # noqa: E402
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-import mp_reference  # noqa: E402
+from jaxcouette import reference as ref  # noqa: E402
 
 ALPHA = 0.5
 Z = (1.0 - ALPHA) / 2.0  # preset "gk"
 MU, OMEGA, ALPHA12 = 2.0, 1.0, 0.5
 A_MAX = 2.5
 
-# ============================================================================ SciPy reference
-_PSI_S = 0.01
-_NSER = 25
+# ============================================================================ SciPy script and mpmath
+# Both come from jaxcouette.reference (written from the formulas, independent of the package's
+# numerics); gamma_c for the SciPy brentq bracket is the package's (computed once per z, not timed).
+sp_F = ref.F_sp
 
 
-def _dfact(n):
-    out = 1.0
-    while n > 1:
-        out *= n
-        n -= 2
-    return out
-
-
-_SER_A = [_dfact(2 * k - 1) for k in range(_NSER)][::-1]
-_SER_P = [_dfact(2 * k + 1) for k in range(_NSER)][::-1]
-_SQRT_PI = math.sqrt(math.pi)
-
-
-def sp_averages(psi):
-    """(A, Phi2) at psi: series for |psi| < 0.01, erfcx / Dawson closed forms otherwise."""
-    if abs(psi) < _PSI_S:
-        x = -psi
-        a = p = 0.0
-        for ca, cp in zip(_SER_A, _SER_P):
-            a = a * x + ca
-            p = p * x + cp
-        return a, p
-    if psi > 0:
-        th = 1.0 / math.sqrt(2.0 * psi)
-        A = _SQRT_PI * th * float(special.erfcx(th))
-    else:
-        th = 1.0 / math.sqrt(-2.0 * psi)
-        A = 2.0 * th * float(special.dawsn(th))
-    return A, (1.0 - A) / psi
-
-
-def _sigma(w, z):
-    return w if z == 0 else -(2.0 / z) * math.expm1(-0.5 * z * w)
-
-
-_QKW = dict(epsabs=1e-14, epsrel=1e-11, limit=200)
-
-
-def sp_F(k, m, y, z):
-    """F_{k,m}(y, z) by adaptive Gauss-Kronrod (scipy.integrate.quad)."""
-    if y == 0:
-        return 0.0
-    b = 1.0 + z
-
-    def g(w):
-        A, P = sp_averages(y * _sigma(w, z) ** 2)
-        return math.exp(-b * w) * w**m * ((A if k == 0 else P) - 1.0)
-
-    head = integrate.quad(g, 0.0, 64.0, points=[0.25, 1.0, 4.0, 16.0], **_QKW)[0]
-    tail = integrate.quad(g, 64.0, np.inf, **_QKW)[0]
-    return head + tail
-
-
-def sp_a2(g, z):
-    num = 3.0 * z / (1.0 + z) - 2.0 * sp_F(0, 0, g, z) - sp_F(1, 0, g, z)
-    den = 2.0 / (1.0 + z) ** 3 + sp_F(1, 2, g, z)
-    return num / den
-
-
-_GC_CACHE: dict = {}
-
-
+@functools.lru_cache(maxsize=None)
 def _gamma_c(z):
-    if z not in _GC_CACHE:
-        gc, ac = jc.critical_point(z)
-        _GC_CACHE[z] = (float(gc), float(ac))
-    return _GC_CACHE[z]
+    return float(jc.critical_point(z=z).gamma_c)
 
 
 def sp_gamma(a, z=Z):
     """gamma(a) by brentq on a^2(gamma) - a^2 (both branches)."""
-    a2 = a * a
-    ath2 = 1.5 * z * (1.0 + z) ** 2
-    f = lambda g: sp_a2(g, z) - a2
-    if a2 >= ath2:
-        hi = max((a2 - ath2) / 3.0, 1e-3)
-        for _ in range(60):
-            if f(hi) >= 0:
-                break
-            hi *= 2.0
-        lo = 0.0
-    else:
-        gc, ac = _gamma_c(z)
-        if a < ac:
-            return math.nan
-        lo, hi = gc, 0.0
-    if a2 == ath2:
-        return 0.0
-    return optimize.brentq(f, lo, hi, xtol=1e-17, rtol=1e-15, maxiter=200)
+    return ref.gamma_sp(a, z, gamma_c=_gamma_c(z) if a * a < 1.5 * z * (1 + z) ** 2 else None)
 
 
 def sp_gamma_grad(a, alpha=ALPHA, h_a=1e-6, h_al=1e-6):
     """(d gamma/da, d gamma/d alpha) by central finite differences (4 extra solves)."""
-    z = lambda al: (1.0 - al) / 2.0
+    z = lambda al: (1.0 - al) / 2.0  # noqa: E731
     ga = (sp_gamma(a + h_a, z(alpha)) - sp_gamma(a - h_a, z(alpha))) / (2 * h_a)
     gal = (sp_gamma(a, z(alpha + h_al)) - sp_gamma(a, z(alpha - h_al))) / (2 * h_al)
     return ga, gal
 
 
-def _imp_rates(chi):
-    size = ((1.0 + OMEGA) / 2.0) ** 2
-    speed = math.sqrt((1.0 + chi / MU) / 2.0)
-    beta = (1.0 + ALPHA12) / (1.0 + ALPHA) * size * speed
-    z1 = (1.0 - ALPHA12**2) / (1.0 + ALPHA) * size * speed * (1.0 + MU / chi) / (1.0 + MU) ** 2
-    tau = ((1.0 + MU**2) * chi + 2.0 * MU) / (1.0 + MU) ** 2
-    return beta, z1, tau
-
-
-def _imp_residual(lchi, a, g, F):
-    chi = math.exp(lchi)
-    beta, z1, tau = _imp_rates(chi)
-    at, zt, gt = a / beta, z1 / beta, tau * g / (MU * beta**2)
-    lam = (
-        1.0 / (1.0 + zt)
-        + (2.0 / 3.0) * at**2 / (1.0 + zt) ** 3
-        + (2.0 * F(0, 0, gt, zt) + F(1, 0, gt, zt) + at**2 * F(1, 2, gt, zt)) / 3.0
-    )
-    return chi / tau - lam
-
-
 def sp_chi(a, z=Z):
     """chi(a): gas gamma by brentq, then brentq on R(ln chi) over [ln 1e-3, ln 1e3]."""
-    g = sp_gamma(a, z)
-    if not math.isfinite(g):
-        return math.nan
-    r = lambda lc: _imp_residual(lc, a, g, sp_F)
-    return math.exp(optimize.brentq(r, math.log(1e-3), math.log(1e3), xtol=1e-15, rtol=1e-15))
+    return ref.chi_sp(a, z, alpha=ALPHA, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA, gamma=sp_gamma(a, z))
 
 
-# ============================================================================ mpmath reference
-mp.mp.dps = mp_reference.DPS
-
-
-mp_F = mp_reference.F_mp  # F_{k,m} at 30 digits as an mpf
-
-
-def mp_a2(g, z):
-    g, z = mp.mpf(g), mp.mpf(z)
-    num = 3 * z / (1 + z) - 2 * mp_F(0, 0, g, z) - mp_F(1, 0, g, z)
-    return num / (2 / (1 + z) ** 3 + mp_F(1, 2, g, z))
+mp.mp.dps = ref.DPS
 
 
 def mp_gamma(a, g0, z=Z):
-    a2 = mp.mpf(a) ** 2
-    g0 = mp.mpf(g0)
-    x1 = g0 * (1 + mp.mpf("1e-7")) + mp.mpf("1e-12")
-    return mp.findroot(lambda g: mp_a2(g, z) - a2, (g0, x1), solver="secant", tol=mp.mpf(10) ** -26)
+    return ref.gamma_mp(a, z, g0)
 
 
 def mp_gamma_grad(a, g, z=Z, h=mp.mpf("1e-9")):
     """Implicit-function derivatives at 30 digits: dg/da = 2a/a2_g, dg/dalpha = a2_z/(2 a2_g)."""
     g, z = mp.mpf(g), mp.mpf(z)
-    a2g = (mp_a2(g + h, z) - mp_a2(g - h, z)) / (2 * h)
-    a2z = (mp_a2(g, z + h) - mp_a2(g, z - h)) / (2 * h)
+    a2g = (ref.a2_mp(g + h, z) - ref.a2_mp(g - h, z)) / (2 * h)
+    a2z = (ref.a2_mp(g, z + h) - ref.a2_mp(g, z - h)) / (2 * h)
     return 2 * mp.mpf(a) / a2g, a2z / (2 * a2g)
 
 
 def mp_chi(a, g, chi0):
-    g = mp.mpf(g)
-    a = mp.mpf(a)
-
-    def r(lc):
-        chi = mp.exp(lc)
-        size = ((1 + mp.mpf(OMEGA)) / 2) ** 2
-        speed = mp.sqrt((1 + chi / MU) / 2)
-        beta = (1 + mp.mpf(ALPHA12)) / (1 + mp.mpf(ALPHA)) * size * speed
-        z1 = (1 - mp.mpf(ALPHA12) ** 2) / (1 + mp.mpf(ALPHA)) * size * speed * (1 + MU / chi) / (1 + MU) ** 2
-        tau = ((1 + mp.mpf(MU) ** 2) * chi + 2 * MU) / (1 + MU) ** 2
-        at, zt, gt = a / beta, z1 / beta, tau * g / (MU * beta**2)
-        lam = 1 / (1 + zt) + mp.mpf(2) / 3 * at**2 / (1 + zt) ** 3 + (
-            2 * mp_F(0, 0, gt, zt) + mp_F(1, 0, gt, zt) + at**2 * mp_F(1, 2, gt, zt)
-        ) / 3
-        return chi / tau - lam
-
-    l0 = mp.log(chi0)
-    return mp.exp(mp.findroot(r, (l0, l0 + mp.mpf("1e-7")), solver="secant", tol=mp.mpf(10) ** -26))
+    return ref.chi_mp(a, g, chi0, alpha=ALPHA, alpha12=ALPHA12, mass_ratio=MU, size_ratio=OMEGA)
 
 
 # ============================================================================ jaxcouette side
@@ -320,7 +184,8 @@ def main(argv=None):
     rng = np.random.default_rng(12345)
     info = machine_info()
     print("# machine:", info, "(shared machine: other jobs may run concurrently)")
-    gc, ac = (float(v) for v in jc.critical_point(Z))
+    cp = jc.critical_point(z=Z)
+    gc, ac = float(cp.gamma_c), float(cp.a_c)
     a_lo = 1.02 * ac
     print(f"# gk, alpha={ALPHA}, z={Z}, a_th={math.sqrt(1.5 * Z * (1 + Z) ** 2):.6f}, a_c={ac:.6f}, gamma_c={gc:.6f}")
     print(f"# shear rates uniform in [{a_lo:.4f}, {A_MAX}]")
@@ -334,7 +199,7 @@ def main(argv=None):
     fpts = [(0.01, 0.25, 0), (0.1, 0.0, 2), (1.0, 0.5, 4), (10.0, 0.05, 1), (-0.05, 0.25, 2), (-0.02, 0.25, 0)]
     if quick:
         fpts = fpts[::2]
-    mp_vals = [mp_reference.F(0, m, y, z) for (y, z, m) in fpts]
+    mp_vals = [ref.F_float_mp(0, m, y, z) for (y, z, m) in fpts]
     sp_vals = [sp_F(0, m, y, z) for (y, z, m) in fpts]
     e_sp_F = max(abs(s_ - r) / abs(r) for s_, r in zip(sp_vals, mp_vals))
     e_jx_F = {}

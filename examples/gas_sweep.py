@@ -29,9 +29,10 @@ def main(argv=None):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    z = float(jc.zeta_over_nu(args.alpha, args.model))
-    gc, ac = (float(v) for v in jc.critical_point(z))
-    ath = float(jc.threshold_shear(z))
+    z = float(jc.zeta_over_nu(args.alpha, model=args.model))
+    cp = jc.critical_point(z=z)
+    gc, ac = float(cp.gamma_c), float(cp.a_c)
+    ath = float(jc.threshold_shear(z=z))
     a = jnp.linspace(ac * (1 + 1e-6), args.a_max, args.points)
     t0 = time.perf_counter()
     sol = jax.block_until_ready(jc.solve_gas(a, z=z))

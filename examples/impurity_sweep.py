@@ -31,9 +31,10 @@ def main(argv=None):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    z = float(jc.zeta_over_nu(args.alpha, args.model))
-    ath = float(jc.threshold_shear(z))
-    _, ac = (float(v) for v in jc.critical_point(z))
+    z = float(jc.zeta_over_nu(args.alpha, model=args.model))
+    ath = float(jc.threshold_shear(z=z))
+    cp = jc.critical_point(z=z)
+    _, ac = float(cp.gamma_c), float(cp.a_c)
     a = np.linspace(ac * (1 + 1e-6), args.a_max, args.points)
     mus = np.array([2.0, 0.5])
     # one call for both mass ratios: broadcast a (n, 1) against mu (1, 2)

@@ -1,58 +1,77 @@
 """jaxcouette: differentiable JAX solver for the nonlinear Couette flow of a dilute granular gas
 and of a granular impurity in it (BGK-type kinetic model with drag of Vega Reyes, Garzó & Santos).
 
-Public entry points:
+Public entry points (one per job; every result is a NamedTuple pytree):
 
-* special functions: :func:`F0m`, :func:`F1m` (characteristic functions F_{0,m}, F_{1,m}),
-  :func:`heat_flux_integrals`; quadrature levels in :mod:`jaxcouette.quadrature`;
-* gas: :func:`solve_gas`, :func:`gas_a2`, :func:`threshold_shear`, :func:`critical_point`,
-  :func:`zeta_over_nu`;
-* impurity: :func:`solve_impurity`;
-* fitting: :mod:`jaxcouette.fit`; simulation: :mod:`jaxcouette.dsmc`.
+* characteristic functions: :func:`F0m`, :func:`F1m`, :func:`heat_flux_integrals`; quadrature
+  levels in :mod:`jaxcouette.quadrature`;
+* gas: :func:`solve_gas` → :class:`GasSolution`; :func:`gas_a2`, :func:`gas_rheology`,
+  :func:`threshold_shear`, :func:`threshold_slope`, :func:`critical_point` → :class:`CriticalPoint`;
+* impurity: :func:`solve_impurity` → :class:`ImpuritySolution`; :func:`impurity_rates`,
+  :func:`impurity_residual`;
+* collision models: :func:`zeta_over_nu`, :class:`CollisionModel`, :class:`CustomModel`;
+* why a point failed: :class:`Result`;
+* fitting: :mod:`jaxcouette.fit`; simulation: :mod:`jaxcouette.dsmc`; internals worth seeing:
+  :mod:`jaxcouette.diagnostics`; independent references: :mod:`jaxcouette.reference`.
+
+The same parameter names everywhere: ``alpha=`` or ``z=`` (with ``model=``) for the gas,
+``alpha12=``, ``mass_ratio=``, ``size_ratio=`` for the impurity; keyword-only where a function
+takes more than one.
 
 Importing jaxcouette does not change JAX's configuration. The theory needs float64: enable it
 with ``jax.config.update("jax_enable_x64", True)``; public functions raise
 :class:`PrecisionError` otherwise (see :func:`allow_float32`).
 """
-from ._config import PrecisionError, allow_float32
-from .ffunctions import F0m, F1m, heat_flux_integrals
-from .gas import GasSolution, critical_point, gas_a2, solve_gas, threshold_shear, threshold_slope
-from .presets import GK, VISCOSITY, CollisionModel, CustomModel, impurity_rates, zeta_over_nu
-from .quadrature import LEVELS, GaussLaguerre, LogTrapezoid
+__version__ = "0.2.0"
 
-__version__ = "0.1.0"
+from ._config import PrecisionError, allow_float32
+from .critical import CriticalPoint, critical_point, threshold_shear, threshold_slope
+from .ffunctions import F0m, F1m, HeatFluxIntegrals, heat_flux_integrals
+from .gas import GasRheology, GasSolution, gas_a2, gas_rheology, solve_gas
+from .impurity import ImpuritySolution, impurity_residual, solve_impurity
+from .metadata import run_metadata
+from .models import GK, VISCOSITY, CollisionModel, CustomModel, ImpurityRates, impurity_rates, zeta_over_nu
+from .quadrature import LEVELS, GaussLaguerre, LogTrapezoid
+from .result import Result
 
 __all__ = [
     "F0m",
     "F1m",
+    "HeatFluxIntegrals",
     "heat_flux_integrals",
     "solve_gas",
     "GasSolution",
     "gas_a2",
+    "gas_rheology",
+    "GasRheology",
     "threshold_shear",
     "threshold_slope",
     "critical_point",
-    "zeta_over_nu",
+    "CriticalPoint",
+    "solve_impurity",
+    "ImpuritySolution",
+    "impurity_residual",
     "impurity_rates",
+    "ImpurityRates",
+    "zeta_over_nu",
     "CollisionModel",
     "CustomModel",
     "GK",
     "VISCOSITY",
+    "Result",
     "LogTrapezoid",
     "GaussLaguerre",
     "LEVELS",
     "PrecisionError",
     "allow_float32",
+    "run_metadata",
 ]
 
 
 def __getattr__(name):
-    # heavy optional submodules are imported on first use
+    # submodules with heavier imports (optax, matplotlib, the simulator) load on first use
     import importlib
 
-    if name in ("dsmc", "fit", "cli"):
+    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "reference"):
         return importlib.import_module(f".{name}", __name__)
-    if name in ("solve_impurity", "ImpuritySolution"):
-        mod = importlib.import_module(".impurity", __name__)
-        return getattr(mod, name)
     raise AttributeError(f"module 'jaxcouette' has no attribute {name!r}")

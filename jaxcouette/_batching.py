@@ -54,6 +54,10 @@ def bucketed(core, arrays, *static):
     shape = jnp.broadcast_shapes(*(x.shape for x in arrays))
     n = math.prod(shape)
     nb = bucket_size(n)
+    if n == 0:  # empty batch: empty outputs of the right structure, nothing computed
+        spec = jax.ShapeDtypeStruct((nb,), arrays[0].dtype)
+        out = jax.eval_shape(lambda *xs: core(*xs, *static), *([spec] * len(arrays)))
+        return jax.tree_util.tree_map(lambda y: jnp.zeros(shape + y.shape[1:], y.dtype), out)
     flat = [jnp.broadcast_to(x, shape).ravel() for x in arrays]
     flat = [jnp.concatenate([x, jnp.broadcast_to(x[-1], (nb - n,))]) if nb > n else x for x in flat]
     out = core(*flat, *static)

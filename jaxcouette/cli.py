@@ -163,9 +163,10 @@ def cmd_sweep(args):
     rows, info = [], []
     t0 = time.perf_counter()
     for i, c in enumerate(combos):
-        z = float(jc.zeta_over_nu(c["alpha"], args.model))
-        gc, ac = (float(v) for v in jc.critical_point(z))
-        ath = float(jc.threshold_shear(z))
+        z = float(jc.zeta_over_nu(c["alpha"], model=args.model))
+        cp = jc.critical_point(z=z)
+        gc, ac = float(cp.gamma_c), float(cp.a_c)
+        ath = float(jc.threshold_shear(z=z))
         a_min = ac * (1 + 1e-6) if args.a_min is None else args.a_min
         a_max = args.a_max
         if not a_max > a_min:

@@ -28,34 +28,34 @@ from __future__ import annotations
 
 import functools
 import math
-import operator
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._config import check_float64
-from ._validate import check_finite, check_range
-from .basic import gaussian_averages, sigma_kernel
+from ._validate import check_real, scalar
 from .quadrature import get_rule
+from .special import gaussian_averages, sigma_kernel
 
-__all__ = ["F0m", "F1m", "f_moments", "heat_flux_integrals", "pv_imaginary_part"]
+__all__ = ["F0m", "F1m", "f_moments", "HeatFluxIntegrals", "heat_flux_integrals", "heat_flux_core",
+           "pv_imaginary_part"]
+
+
+class HeatFluxIntegrals(NamedTuple):
+    """The direct heat-flux integrals Q_y, Q_x (THEORY §5.4)."""
+
+    Qy: jax.Array
+    Qx: jax.Array
 
 
 def _as_index(m):
-    try:
-        m = operator.index(m)
-    except TypeError:
-        raise TypeError(f"m must be a static non-negative Python int, got {m!r}") from None
-    if m < 0:
-        raise ValueError(f"m must be a non-negative integer, got {m}")
-    return m
+    return scalar("m", m, 0, integer=True)
 
 
-def _prepare(y, z, rule):
-    check_float64(y, z, names=("y", "z"))
-    check_finite("y", y)
-    check_range("z", z, -1.0, None, lo_open=True)
+def _prepare(y, z, rule, z_lo=-1.0):
+    check_real("y", y)
+    check_real("z", z, z_lo, None, lo_open=True)
     y = jnp.asarray(y, dtype=float)
     z = jnp.asarray(z, dtype=float)
     y, z = jnp.broadcast_arrays(y, z)
@@ -136,10 +136,23 @@ def F1m(y, z, m, *, rule="default"):
 
 
 def heat_flux_integrals(y, z, a, *, rule="default"):
-    r"""Direct heat-flux integrals :math:`(Q_y, Q_x)(y, z, a)` (THEORY §5.4); unchecked core.
+    r"""Direct heat-flux integrals :class:`HeatFluxIntegrals` ``(Q_y, Q_x)(y, z, a)`` (THEORY §5.4).
+
+    Args:
+        y: reduced curvature (any real); z: ζ/ν, ``z > -2/3`` (the w-integrals carry
+            :math:`e^{-(1+3z/2)w}`); a: reduced shear rate (any real; enters as a²).
+        rule: quadrature level.
 
     At ``y = 0`` they reduce to the closed forms of THEORY §5.5 (z → 0: 5 + 18a², 14 + 72a²).
+    Inputs broadcast; non-finite or out-of-range inputs raise outside ``jit`` (NaN inside).
     """
+    y, z, rule = _prepare(y, z, rule, z_lo=-2.0 / 3.0)
+    check_real("a", a)
+    return HeatFluxIntegrals(*heat_flux_core(y, z, a, rule))
+
+
+def heat_flux_core(y, z, a, rule):
+    """Unchecked core of :func:`heat_flux_integrals` (traceable; inputs broadcast)."""
     rule = get_rule(rule)
     x, W = _nodes(rule)
     y, z, a = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (y, z, a)))
@@ -162,11 +175,10 @@ def pv_imaginary_part(y, z, *, rule="default"):
 
     :math:`\mathrm{Im}\,A_\pm = \pm\sqrt\pi\,\tilde\theta e^{-\tilde\theta^2}`; returns
     :math:`\int_0^\infty e^{-(1+z)w}\sqrt\pi\tilde\theta e^{-\tilde\theta^2}dw` (0 for y ≥ 0), the size
-    of the intrinsic ambiguity of the principal-value branch (THEORY §6).
+    of the intrinsic ambiguity of the principal-value branch (THEORY §6). Arguments as :func:`F0m`.
     """
-    rule = get_rule(rule)
+    y, z, rule = _prepare(y, z, rule)
     x, W = _nodes(rule)
-    y, z = jnp.broadcast_arrays(jnp.asarray(y, dtype=float), jnp.asarray(z, dtype=float))
     b = (1.0 + z)[..., None]
     sig = sigma_kernel(x / b, z[..., None])
     return _imag_from_psi(y[..., None] * sig**2, W, b[..., 0])

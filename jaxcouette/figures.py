@@ -48,9 +48,10 @@ def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=24
     import jaxcouette as jc
     from jaxcouette.impurity import solve_impurity
 
-    z = float(jc.zeta_over_nu(alpha, model))
-    gc, ac = (float(v) for v in jc.critical_point(z))
-    ath = float(jc.threshold_shear(z))
+    z = float(jc.zeta_over_nu(alpha, model=model))
+    cp = jc.critical_point(z=z)
+    gc, ac = float(cp.gamma_c), float(cp.a_c)
+    ath = float(jc.threshold_shear(z=z))
     if not a_max > ath:
         raise ValueError(f"a_max = {a_max} must exceed a_th = {ath:.6g}")
     # a - a_c ∝ s² near the turning point; include a_th exactly (the branch joint)

@@ -35,13 +35,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._config import check_float64, is_concrete
-from ._validate import check_range
-from .ffunctions import f_moments
-from .gas import GasSolution, _critical_safe, critical_for, gas_rheology, gas_with_critical
-from .presets import get_model
-from .quadrature import get_rule
 from ._batching import bucketed, chunked, lift_to
+from ._config import is_concrete
+from ._validate import check_real, choice
+from .critical import critical_for, critical_safe
+from .ffunctions import f_moments
+from .gas import GasSolution, gas_with_critical, raise_first_failure, rheology_core
+from .models import get_model
+from .quadrature import get_rule
+from .result import Result
 from .roots import implicit_root, newton_bisect
 
 __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
@@ -59,8 +61,10 @@ class ImpuritySolution(NamedTuple):
     Attributes:
         chi: T₁/T₂; beta, z1, tau: the model's laws at chi; a_t, z_t, gamma_t: mapped ã, z̃, γ̃.
         eta1, N1, M1: η₁*, N₁, M₁; Pxx1, Pyy1, Pzz1: P₁ᵢᵢ/p₁; kappa1, phi1: κ₁*, φ₁*.
-        gas: the :class:`~jaxcouette.gas.GasSolution` used; converged: gas converged and
-        |R(χ)| <= 1e-12.
+        gas: the :class:`~jaxcouette.gas.GasSolution` used.
+        result: :class:`~jaxcouette.Result` code per point (the gas's code where the gas failed,
+            else NO_ADMISSIBLE_CHI, INVALID_INPUT or MAX_ITERATIONS of the χ solve).
+        converged: ``result == Result.SUCCESS`` (gas solved and |R(χ)| <= 1e-12 max(1, ã²)).
     """
 
     chi: jax.Array
@@ -79,11 +83,12 @@ class ImpuritySolution(NamedTuple):
     kappa1: jax.Array
     phi1: jax.Array
     gas: GasSolution
+    result: jax.Array
     converged: jax.Array
 
 
 def _mapped(chi, a, gamma, alpha, alpha12, mu, omega, model):
-    beta, z1, tau = model.rates(chi, alpha=alpha, alpha12=alpha12, mu=mu, omega=omega)
+    beta, z1, tau = model.rates(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
     return beta, z1, tau, a / beta, z1 / beta, tau * gamma / (mu * beta**2)
 
 
@@ -98,12 +103,27 @@ def _residual_core(chi, params, model, rule):
     return jnp.where(ok, chi / tau - lam, -jnp.inf)
 
 
-def impurity_residual(chi, a, gamma, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk", rule="default"):
+def impurity_residual(chi, *, a, gamma, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk",
+                      rule="default"):
     r"""The χ equation's residual :math:`R(\chi) = \chi/\tau - \Lambda(\tilde a,\tilde\gamma,\tilde z)`
-    at a gas state (a, γ); −inf where β + z₁ <= 0 (inadmissible). Unchecked; broadcasts."""
+    at a gas state (a, γ) (THEORY §7.3); −inf where β + z₁ <= 0 (inadmissible). ``alpha12``
+    defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`."""
+    m = get_model(model)
     alpha12 = alpha if alpha12 is None else alpha12
+    _check_impurity_inputs(is_concrete(chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio), a=a,
+                           alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
+    check_real("chi", chi, 0.0, None, lo_open=True)
+    check_real("gamma", gamma)
     args = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio)))
-    return _residual_core(args[0], tuple(args[1:]), get_model(model), get_rule(rule))
+    return _residual_core(args[0], tuple(args[1:]), m, get_rule(rule))
+
+
+def _check_impurity_inputs(check, **values):
+    ranges = {"a": (0.0, None, False), "alpha": (0.0, 1.0, True), "alpha12": (0.0, 1.0, True),
+              "mass_ratio": (0.0, None, True), "size_ratio": (0.0, None, True)}
+    for name, v in values.items():
+        lo, hi, lo_open = ranges[name]
+        check_real(name, v, lo, hi, lo_open=lo_open, values=check)
 
 
 def _chi_bounds(params, model):
@@ -111,7 +131,7 @@ def _chi_bounds(params, model):
     a, gamma, alpha, alpha12, mu, omega = params
 
     def adm(u):
-        beta, z1, _ = model.rates(jnp.exp(u), alpha=alpha, alpha12=alpha12, mu=mu, omega=omega)
+        beta, z1, _ = model.rates(jnp.exp(u), alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
         return beta + z1
 
     u_lo0 = jnp.log(_CHI_SPAN**-1 * jnp.minimum(1.0, mu))
@@ -180,17 +200,16 @@ def _chi_residual(chi, params, model, rule):
 def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, gc, a2c, model, rule):
     gas = gas_with_critical(a, gas_z, gc, a2c, rule)
     block = functools.partial(_impurity_block, model=model, rule=rule)
-    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.converged))
+    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result))
     return ImpuritySolution(**imp, gas=gas)
 
 
-def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_converged, model, rule):
+def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, model, rule):
     """Elementwise χ solve and impurity rheology at a given gas state (a, γ)."""
-    valid = (
-        jnp.isfinite(gamma) & (alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
-        & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12)
-    )
-    safe = lambda v, d: jnp.where(valid, v, d)
+    valid_params = ((alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
+                    & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12))
+    valid = jnp.isfinite(gamma) & valid_params
+    safe = lambda v, d: jnp.where(valid, v, d)  # noqa: E731
     params = (safe(a, 1.0), safe(gamma, 0.05), safe(alpha, 0.5), safe(alpha12, 0.5), safe(mu, 1.0), safe(omega, 1.0))
     solve = functools.partial(_chi_solve, model=model, rule=rule)
     residual = functools.partial(_chi_residual, model=model, rule=rule)
@@ -202,12 +221,16 @@ def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_converged, model, r
     chi_s = jnp.where(ok, chi, 1.0)
     beta, z1, tau, at, zt, gt = _mapped(chi_s, *params, model)
     zt_s = jnp.where(zt > -2.0 / 3.0, zt, 0.0)
-    rh = gas_rheology(gt, at, zt_s, rule=rule)
+    rh = rheology_core(gt, at, zt_s, rule)
     r = tau / chi_s
     # trace condition Λ = Tr(P1)/(3 p1) (τ/χ) = χ/τ at the root, from the same F evaluation
-    res = (rh["Pxx"] + rh["Pyy"] + rh["Pzz"]) / 3.0 - chi_s / tau
-    converged = ok & gas_converged & (jnp.abs(res) <= 1e-12 * jnp.maximum(1.0, at**2))
-    nan = lambda v: jnp.where(ok, v, 0.0) + poison
+    res = (rh.Pxx + rh.Pyy + rh.Pzz) / 3.0 - chi_s / tau
+    tight = jnp.abs(res) <= 1e-12 * jnp.maximum(1.0, at**2)
+    own = jnp.where(~valid_params, Result.INVALID_INPUT,
+                    jnp.where(~ok, Result.NO_ADMISSIBLE_CHI,
+                              jnp.where(tight, Result.SUCCESS, Result.MAX_ITERATIONS)))
+    result = jnp.where(gas_result != Result.SUCCESS, gas_result, own).astype(jnp.int32)
+    nan = lambda v: jnp.where(ok, v, 0.0) + poison  # noqa: E731
     return dict(
         chi=chi,
         beta=nan(beta),
@@ -216,15 +239,16 @@ def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_converged, model, r
         a_t=nan(at),
         z_t=nan(zt),
         gamma_t=nan(gt),
-        eta1=nan(r * rh["eta"] / beta),
-        N1=nan(r * rh["N"]),
-        M1=nan(r * rh["M"]),
-        Pxx1=nan(r * rh["Pxx"]),
-        Pyy1=nan(r * rh["Pyy"]),
-        Pzz1=nan(r * rh["Pzz"]),
-        kappa1=nan(tau * r * rh["kappa"] / beta),
-        phi1=nan(tau * r * rh["phi"] / beta),
-        converged=converged,
+        eta1=nan(r * rh.eta / beta),
+        N1=nan(r * rh.N),
+        M1=nan(r * rh.M),
+        Pxx1=nan(r * rh.Pxx),
+        Pyy1=nan(r * rh.Pyy),
+        Pzz1=nan(r * rh.Pzz),
+        kappa1=nan(tau * r * rh.kappa / beta),
+        phi1=nan(tau * r * rh.phi / beta),
+        result=result,
+        converged=result == Result.SUCCESS,
     )
 
 
@@ -247,8 +271,8 @@ def solve_impurity(
         alpha12: impurity–gas restitution α₁₂ in (0, 1] (default: alpha).
         mass_ratio: μ = m₁/m₂ > 0.
         size_ratio: ω = d₁/d₂ > 0.
-        model: ``"gk"`` (default), ``"viscosity"``, a :class:`~jaxcouette.presets.CollisionModel`
-            or a :class:`~jaxcouette.presets.CustomModel` with your own laws β(χ), z₁(χ), τ(χ).
+        model: ``"gk"`` (default), ``"viscosity"``, a :class:`~jaxcouette.models.CollisionModel`
+            or a :class:`~jaxcouette.models.CustomModel` with your own laws β(χ), z₁(χ), τ(χ).
         rule: quadrature accuracy; errors: ``"raise"`` or ``"nan"`` as in :func:`solve_gas`.
 
     Returns:
@@ -256,42 +280,26 @@ def solve_impurity(
         differentiable in a, alpha, alpha12, mass_ratio and size_ratio (implicit-function rule
         nested with the γ(a) root: exact to root tolerance, any order); works under jit/vmap.
 
-    NaN policy under ``jit``/``vmap``: invalid parameters, a < a_c, or no admissible root give NaN
-    and ``converged = False``.
+    NaN policy under ``jit``/``vmap``: invalid parameters (INVALID_INPUT), a < a_c
+    (BELOW_CRITICAL) or no admissible root (NO_ADMISSIBLE_CHI) give NaN and the ``result`` code;
+    a concrete call with ``errors="raise"`` raises ``ValueError`` naming the first such point.
     """
-    if errors not in ("raise", "nan"):
-        raise ValueError(f"errors must be 'raise' or 'nan', got {errors!r}")
+    choice("errors", errors, ("raise", "nan"))
     m = get_model(model)
     alpha12 = alpha if alpha12 is None else alpha12
-    check_float64(a, alpha, alpha12, mass_ratio, size_ratio, names=("a", "alpha", "alpha12", "mass_ratio", "size_ratio"))
     concrete = is_concrete(a, alpha, alpha12, mass_ratio, size_ratio)
-    if concrete and errors == "raise":
-        check_range("a", a, 0.0, None)
-        check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
-        check_range("alpha12", alpha12, 0.0, 1.0, lo_open=True)
-        check_range("mass_ratio", mass_ratio, 0.0, None, lo_open=True)
-        check_range("size_ratio", size_ratio, 0.0, None, lo_open=True)
+    check = concrete and errors == "raise"
+    _check_impurity_inputs(check, a=a, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
     alpha_a = jnp.asarray(alpha, dtype=float)
     gas_z = jnp.where((alpha_a > 0) & (alpha_a <= 1), m.z(alpha_a), jnp.nan)
     args = (a, alpha, alpha12, mass_ratio, size_ratio, gas_z)
+    r = get_rule(rule)
     if concrete:
-        sol = bucketed(_solve_impurity_core, args + critical_for(gas_z, rule), m, get_rule(rule))
+        gc, a2c, _ = critical_for(gas_z, r)
+        sol = bucketed(_solve_impurity_core, args + (gc, a2c), m, r)
     else:
-        sol = _solve_impurity_core(*args, *_critical_safe(gas_z, get_rule(rule)), m, get_rule(rule))
-    if concrete and errors == "raise":
-        gconv = np.asarray(sol.gas.converged)
-        if not np.all(gconv):
-            i = np.unravel_index(np.argmin(gconv), gconv.shape) if gconv.shape else ()
-            av, ac = float(np.asarray(sol.gas.a)[i]), float(np.asarray(sol.gas.a_c)[i])
-            raise ValueError(
-                f"no Couette solution for the gas: a = {av:.6g} is below the critical shear rate a_c = {ac:.6g}; "
-                "pass errors='nan' to get NaN instead"
-            )
-        conv = np.asarray(sol.converged)
-        if not np.all(conv):
-            i = np.unravel_index(np.argmin(conv), conv.shape) if conv.shape else ()
-            raise ValueError(
-                "no admissible temperature ratio chi in [1e-4 min(1, mass_ratio), 1e4 max(1, mass_ratio)] at a = "
-                f"{float(np.broadcast_to(np.asarray(sol.gas.a), conv.shape)[i]):.6g}; pass errors='nan' to get NaN instead"
-            )
+        gc, a2c, _ = critical_safe(gas_z, r)
+        sol = _solve_impurity_core(*args, gc, a2c, m, r)
+    if check:
+        raise_first_failure(sol.result, sol.gas.a, "the impurity", a_c=sol.gas.a_c, mass_ratio=mass_ratio)
     return sol

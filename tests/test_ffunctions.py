@@ -1,18 +1,22 @@
-"""F_{0,m}, F_{1,m} and the Gaussian averages: values, identities, limits, gradients, transforms."""
+"""F_{0,m}, F_{1,m}, heat-flux integrals: values against mpmath, identities, limits, gradients,
+transforms, bad input. References: 30-digit mpmath (jaxcouette.reference.F_mp) and the 40-digit
+table of THEORY §10.1 (tests/reference_data.py)."""
 import math
 
 import jax
 import jax.numpy as jnp
+import mpmath
 import numpy as np
 import pytest
 from jax.test_util import check_grads
 
 import jaxcouette as jc
-from jaxcouette.basic import gaussian_averages, sigma_kernel
+from jaxcouette import reference as mpref
 from jaxcouette.ffunctions import f_moments, heat_flux_integrals
 
-import mp_reference as mpr
 import reference_data as ref
+
+mpF = mpref.F_float_mp  # F_{k,m}(y, z) at 30 digits, rounded to float (cached)
 
 # ---------------------------------------------------------------- regimes checked against mpmath
 YS = [-0.05, -0.01, -1e-4, 1e-12, 1e-4, 0.05, 1.0, 10.0]
@@ -28,7 +32,7 @@ def _tol_ok(v, r, rtol, atol=1e-14):
 @pytest.mark.parametrize("k,m,y,z", CASES + HARD)
 def test_against_mpmath_default(k, m, y, z):
     f = jc.F0m if k == 0 else jc.F1m
-    r = mpr.F(k, m, y, z)
+    r = mpF(k, m, y, z)
     v = float(f(y, z, m))
     in_target = -0.05 <= y <= 10 and 0 <= z <= 3
     rtol = 1e-10 if in_target else 1e-9
@@ -38,7 +42,7 @@ def test_against_mpmath_default(k, m, y, z):
 @pytest.mark.parametrize("k,m,y,z", CASES[::2] + HARD)
 def test_against_mpmath_precise(k, m, y, z):
     f = jc.F0m if k == 0 else jc.F1m
-    r = mpr.F(k, m, y, z)
+    r = mpF(k, m, y, z)
     v = float(f(y, z, m, rule="precise"))
     assert _tol_ok(v, r, 1e-13, 1e-15), (v, r, abs(v - r) / max(abs(r), 1e-300))
 
@@ -55,39 +59,6 @@ def test_spec_reference_table():
                 v = float(f(y, z, m))
                 worst = max(worst, abs(v - r) / abs(r))
     assert worst < 1e-11, worst
-
-
-# ---------------------------------------------------------------- Gaussian averages
-PSIS = [-50.0, -1.0, -0.0101, -0.00999, -1e-5, 0.0, 1e-5, 7.044e-4, 7.07e-4, 7.097e-4, 0.00999, 0.0101, 0.5, 100.0, 1e6]
-
-
-@pytest.mark.parametrize("psi", PSIS)
-def test_gaussian_averages_vs_mpmath(psi):
-    got = gaussian_averages(jnp.asarray(psi), ("A", "Phi2", "Psi2", "Psi4"))
-    want = mpr.averages(psi)
-    # tolerances of the recipe (THEORY §8.1): closed forms lose k digits per order near the switch
-    # (A's 1-3 ulp error times 1/ψ ≈ 100 in Φ₂ just above it; measured maxima on 300 ψ in [0.01, 10]:
-    # 5.9e-16, 1.9e-14, 1.2e-12, 3.5e-11)
-    for g, w, tol in zip(got, want, (1e-15, 3e-14, 2e-12, 5e-11)):
-        assert abs(float(g) - w) <= tol * abs(w), (psi, float(g), w)
-
-
-def test_erfcx_zero_band_avoided():
-    """jax's erfcx returns 0 for x in [26.54, 26.64] (psi ~ 7.07e-4): the series branch is used."""
-    psi = jnp.linspace(7.0e-4, 7.15e-4, 41)
-    A, = gaussian_averages(psi, ("A",))
-    assert np.all(np.abs(np.asarray(A) - (1 - 3 * 0 - np.asarray(psi))) < 2e-6)
-    dA = jax.vmap(jax.grad(lambda p: gaussian_averages(p, ("A",))[0]))(psi)
-    assert np.allclose(dA, -1.0, atol=1e-2)  # -Psi2 ~ -1 (not -2/sqrt(pi) slope artefacts)
-
-
-def test_sigma_kernel_elastic_limit_and_gradient():
-    w = jnp.array([0.0, 1e-3, 1.0, 30.0])
-    np.testing.assert_allclose(sigma_kernel(w, 0.0), w, rtol=0, atol=0)
-    # d sigma/dz at z = 0 is -w^2/4
-    g = jax.vmap(jax.grad(sigma_kernel, argnums=1), (0, None))(w, 0.0)
-    np.testing.assert_allclose(g, -np.asarray(w) ** 2 / 4, rtol=1e-12)
-    np.testing.assert_allclose(sigma_kernel(2.0, 1e-5), 2 / 1e-5 * (-math.expm1(-1e-5)), rtol=1e-15)
 
 
 # ---------------------------------------------------------------- identities and limits
@@ -115,8 +86,8 @@ def test_small_y_series():
     """THEORY §4.3: F_{0,m} ~ sum_k (-y)^k (2k-1)!! J_{m,2k} (y = 1e-4, z = 0.5: 11 terms)."""
     y, z = 1e-4, 0.5
     for m in (0, 2):
-        s0 = sum((-y) ** k * mpr.mp.fac2(2 * k - 1) * J(m, 2 * k, z) for k in range(1, 12))
-        s1 = sum((-y) ** k * mpr.mp.fac2(2 * k + 1) * J(m, 2 * k, z) for k in range(1, 12))
+        s0 = sum((-y) ** k * mpmath.fac2(2 * k - 1) * J(m, 2 * k, z) for k in range(1, 12))
+        s1 = sum((-y) ** k * mpmath.fac2(2 * k + 1) * J(m, 2 * k, z) for k in range(1, 12))
         assert abs(float(jc.F0m(y, z, m)) - float(s0)) < 1e-12 * abs(float(s0))
         assert abs(float(jc.F1m(y, z, m)) - float(s1)) < 1e-12 * abs(float(s1))
 
@@ -159,7 +130,7 @@ def test_heat_flux_integrals_at_zero_closed_forms():
     """THEORY §5.5."""
     for z in (0.0, 0.25, 0.8):
         for a in (0.0, 0.7, 2.0):
-            Qy, Qx = heat_flux_integrals(0.0, z, a)
+            Qy, Qx = heat_flux_integrals(0.0, z, a)  # a NamedTuple (Qy, Qx)
             if z == 0:
                 qy, qx = 5 + 18 * a**2, 14 + 72 * a**2
             else:
@@ -204,18 +175,30 @@ def test_jit_vmap_broadcast_agree():
 
 
 def test_rules_and_levels():
-    ref_v = mpr.F(0, 2, 1.0, 0.25)
-    errs = {lvl: abs(float(jc.F0m(1.0, 0.25, 2, rule=lvl)) - ref_v) for lvl in ("fast", "default", "precise")}
-    assert errs["precise"] <= errs["default"] * 10 and errs["default"] < 1e-12
-    assert abs(float(jc.F0m(1.0, 0.25, 2, rule=200)) - ref_v) < 1e-13
-    assert abs(float(jc.F0m(1.0, 0.25, 2, rule=jc.GaussLaguerre(128))) - ref_v) < 1e-6
+    """Each level meets its documented accuracy at a generic y > 0 point (mpmath), and a larger
+    node count is not worse than the default (a rule with too few nodes fails here)."""
+    ref_v = mpF(0, 2, 1.0, 0.25)
+    bound = {"fast": 2e-9, "default": 1e-13, "precise": 1e-13}  # README table: y > 0 errors
+    for lvl, tol in bound.items():
+        v = float(jc.F0m(1.0, 0.25, 2, rule=lvl))
+        assert abs(v - ref_v) <= tol * abs(ref_v), (lvl, v, ref_v)
+    assert abs(float(jc.F0m(1.0, 0.25, 2, rule=200)) - ref_v) < 1e-15 * abs(ref_v) * 4
+    # the y < 0 rows need the default rule: "fast" misses 1e-9 there (2.5e-5 in the README table),
+    # and Gauss-Laguerre, which converges only algebraically (THEORY §8.2), misses 1e-6 at 128 nodes
+    gl_ref = mpF(0, 2, -0.05, 0.0)
+    gl = abs(float(jc.F0m(-0.05, 0.0, 2, rule=jc.GaussLaguerre(128))) - gl_ref) / abs(gl_ref)
+    assert 1e-6 < gl < 1e-3, gl  # measured 5.2e-6
+    assert abs(float(jc.F0m(-0.05, 0.0, 2)) - gl_ref) < 1e-12 * abs(gl_ref)
+    r_neg = mpF(0, 0, -0.05, 0.25)
+    assert abs(float(jc.F0m(-0.05, 0.25, 0, rule="fast")) - r_neg) > 1e-9 * abs(r_neg)
+    assert abs(float(jc.F0m(-0.05, 0.25, 0)) - r_neg) < 1e-12 * abs(r_neg)
 
 
 # ---------------------------------------------------------------- bad input
 def test_bad_input():
-    with pytest.raises(ValueError, match="m must be"):
+    with pytest.raises(ValueError, match="m must lie"):
         jc.F0m(0.1, 0.2, -1)
-    with pytest.raises(TypeError, match="m must be"):
+    with pytest.raises(ValueError, match="m must be an integer"):
         jc.F0m(0.1, 0.2, 1.5)
     with pytest.raises(ValueError, match="z must lie"):
         jc.F0m(0.1, -1.5, 0)
@@ -227,6 +210,15 @@ def test_bad_input():
         jc.F0m(jnp.float32(0.1), 0.2, 0)
     # under jit: NaN propagates, no error
     assert np.isnan(jax.jit(lambda y: jc.F0m(y, 0.25, 1))(jnp.nan))
+    # the heat-flux integrals are checked like F0m (their w-integrals need 1 + 3z/2 > 0)
+    with pytest.raises(ValueError, match="z must lie in"):
+        heat_flux_integrals(0.1, -0.7, 1.0)
+    with pytest.raises(ValueError, match="y must be finite"):
+        heat_flux_integrals(float("inf"), 0.2, 1.0)
+    with pytest.raises(ValueError, match="a must be a real number"):
+        heat_flux_integrals(0.1, 0.2, "1.0")
+    with pytest.raises(ValueError, match="y must be a real number"):
+        jc.F0m("0.1", 0.2, 0)
 
 
 @pytest.mark.parametrize("n", [128, 192, 256, 320])
@@ -234,20 +226,6 @@ def test_log_trapezoid_no_scale_error(n):
     """Regression: the trapezoid step was computed as u[1] - u[0] from rounded nodes, a relative
     error ~1e-14 that scaled every integral alike (1.2e-14 at 256 nodes, growing with n).
     At a generic y > 0 point every node count must now agree with 30-digit mpmath to a few ulp."""
-    r = mpr.F(0, 4, 1.0, 0.5)
+    r = mpF(0, 4, 1.0, 0.5)
     v = float(jc.F0m(1.0, 0.5, 4, rule=jc.LogTrapezoid(n)))
     assert abs(v - r) <= 1e-15 * abs(r), abs(v - r) / abs(r)
-
-
-def test_erfcx_cody_vs_mpmath():
-    """The erfcx used by A(ψ > 0) (Cody's rational forms, all three regions and their joins)."""
-    import mpmath as mp
-
-    from jaxcouette.basic import _erfcx_pos
-
-    xs = np.concatenate([np.geomspace(1e-8, 0.46875, 40), np.linspace(0.46875, 4.0, 60),
-                         np.linspace(4.0, 7.5, 40), [np.nextafter(0.46875, 1.0), np.nextafter(4.0, 5.0)]])
-    with mp.workdps(40):
-        ref_v = np.array([float(mp.erfc(mp.mpf(x)) * mp.exp(mp.mpf(x) ** 2)) for x in xs])
-    v = np.asarray(jax.jit(_erfcx_pos)(jnp.asarray(xs)))
-    np.testing.assert_allclose(v, ref_v, rtol=8e-16)

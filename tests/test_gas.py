@@ -1,5 +1,12 @@
-"""solve_gas and friends: reference tables, limits, identities, gradients, transforms, bad input."""
-import math
+"""solve_gas and friends: 30-digit references, spec tables, limits, identities, gradients,
+transforms, result codes, bad input.
+
+References: tests/references/mp30_gamma_chi.json (30-digit mpmath, generated once by
+tests/references/make_mp_references.py; independent of jaxcouette's numerics) and the spec tables
+of THEORY §10.3–10.4 (double precision, ~1e-10) in tests/reference_data.py.
+"""
+import json
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -13,6 +20,7 @@ from jaxcouette.ffunctions import f_moments, pv_imaginary_part
 import reference_data as ref
 
 GAS_COLS = ["gamma", "eta", "Pyy", "Pzz", "Pxx", "N", "M", "kappa", "phi"]
+MP30 = json.loads((pathlib.Path(__file__).parent / "references" / "mp30_gamma_chi.json").read_text())
 
 
 def _table(tab, skip_first=False):
@@ -21,11 +29,40 @@ def _table(tab, skip_first=False):
     return {c: np.array([r[cols.index(c)] for r in rows]) for c in cols}
 
 
+# accuracy of the rules against these references (measured): "precise" <= 5e-14 everywhere;
+# "default" <= 3e-14 on the γ >= 0 branch and <= 2.5e-12 on γ < 0 (worst: α = 0.95, z = 0.025 < z*,
+# where σ reaches 80 and the Dawson-form integrand is analytic only in a narrower strip, THEORY §8.2)
+MP30_TOL = {("precise", True): 1e-13, ("precise", False): 1e-13, ("default", True): 1e-13,
+            ("default", False): 5e-12}
+
+
+@pytest.mark.parametrize("rule", ["default", "precise"])
+@pytest.mark.parametrize("model", ["gk", "viscosity"])
+def test_mp30_gamma_and_rheology(model, rule):
+    """γ(a), η*, N, M against 30-digit mpmath on both branches and several α (incl. the elastic gas
+    and α = 0.95 below z*): relative error, or absolute where |value| < 0.01 (γ and M pass through 0
+    at a_th), within MP30_TOL."""
+    rows = [r for r in MP30["gamma"] if r["model"] == model or r["alpha"] == 1.0]
+    a = np.array([r["a"] for r in rows])
+    al = np.array([r["alpha"] for r in rows])
+    s = jc.solve_gas(a, alpha=al, model=model, rule=rule)
+    assert np.all(np.asarray(s.converged))
+    upper = a >= np.asarray(s.a_th)
+    for k in ("gamma", "eta", "N", "M"):
+        want = np.array([float(r[k]) for r in rows])
+        got = np.asarray(getattr(s, k))
+        err = np.abs(got - want) / np.maximum(np.abs(want), 1e-2)
+        for branch in (True, False):
+            e = err[upper == branch]
+            assert np.all(e <= MP30_TOL[rule, branch]), (k, branch, e.max())
+
+
 @pytest.mark.parametrize(
     "name", ["GAS_GK_ALPHA0_5_BY_A", "GAS_ELASTIC_BY_A", "GAS_GK_ALPHA0_5_BY_GAMMA", "GAS_ELASTIC_BY_GAMMA"]
 )
-def test_reference_tables(name):
-    """THEORY §10.3-10.4 (both branches; the critical-point row is tested separately)."""
+def test_spec_reference_tables(name):
+    """THEORY §10.3-10.4 (both branches; the critical-point row is in test_critical). The spec's
+    double-precision tables are accurate to ~1e-10 (heat flux ~1e-9): tolerance 1e-9 / 1e-8."""
     tab = getattr(ref, name)
     t = _table(tab, skip_first=name == "GAS_GK_ALPHA0_5_BY_GAMMA")
     sol = jc.solve_gas(t["a"], z=tab["z"])
@@ -39,54 +76,26 @@ def test_reference_tables(name):
 
 
 def test_presets_gamma_at_a():
-    for row in ref.CHECKS["gamma_at_a"]:
-        sol = jc.solve_gas(row["a"], alpha=row["alpha"], model=row["preset"])
-        assert abs(float(sol.gamma) - row["gamma"]) < 1e-10 * row["gamma"]
+    rows = ref.CHECKS["gamma_at_a"]
+    for model in ("gk", "viscosity"):
+        sel = [r for r in rows if r["preset"] == model]
+        s = jc.solve_gas(np.array([r["a"] for r in sel]), alpha=np.array([r["alpha"] for r in sel]), model=model)
+        want = np.array([r["gamma"] for r in sel])
+        assert np.all(np.abs(np.asarray(s.gamma) - want) < 1e-10 * want)
 
 
-def test_threshold_table():
-    """THEORY §10.2: a_th, USF values, S_th, kappa_th, phi_th and the critical points."""
+def test_threshold_rheology():
+    """At a = a_th exactly: γ = 0 to the rounding of a_th², USF rheology of THEORY §5.3."""
     cols = ref.THRESHOLD["columns"]
-    for row in ref.THRESHOLD["rows"]:
-        r = dict(zip(cols, row))
-        z = r["z"]
-        assert abs(float(jc.threshold_shear(z)) - r["a_th"]) < 1e-9 * max(r["a_th"], 1)
-        sol = jc.solve_gas(r["a_th"], z=z) if z > 0 else jc.solve_gas(0.0, z=0.0)
-        a_th = float(sol.a_th)
-        assert abs(float(sol.gamma)) < 1e-9
-        s = jc.solve_gas(a_th, z=z)  # exactly at threshold
-        assert abs(float(s.gamma)) < 1e-15  # rounding of a_th^2
-        for c, k in (("eta", "eta_th"), ("Pyy", "Pyy_th"), ("Pzz", "Pyy_th"), ("Pxx", "Pxx_th"), ("N", "N_th"),
-                     ("kappa", "kappa_th"), ("phi", "phi_th")):
-            assert abs(float(getattr(s, c)) - r[k]) < 2e-10 * max(abs(r[k]), 1e-2), (c, float(getattr(s, c)), r[k])
-        assert abs(float(s.M)) < 1e-15
-        assert abs(float(jc.threshold_slope(z)) - r["S_th"]) < 1e-8 * r["S_th"]
-        if r["gamma_c"] is not None:
-            gc, ac = jc.critical_point(z)
-            # the spec's γ_c carry ~1e-9 absolute errors (two rows with the same z = 0.25 differ by
-            # 2.2e-9); a_c (a flat minimum value) is accurate
-            assert abs(float(gc) - r["gamma_c"]) < 3e-9
-            assert abs(float(ac) - r["a_c"]) < 1e-11
-
-
-@pytest.mark.parametrize("z", [0.1, 0.25, 0.5, 0.8333333333333334, 2.0])
-def test_critical_point_is_stationary(z):
-    """γ_c is where ∂γ a² = 0 (refined by Newton after the golden section: to ~1e-13, not the
-    ~1e-9 that comparing values of a flat function gives); default and precise rules agree."""
-    gc, ac = jc.critical_point(z)
-    gcp, acp = jc.critical_point(z, rule="precise")
-    slope = jax.jvp(lambda g: jc.gas_a2(g, z), (gc,), (jnp.ones_like(gc),))[1]
-    curv = jax.jvp(lambda g: jax.jvp(lambda x: jc.gas_a2(x, z), (g,), (jnp.ones_like(g),))[1], (gc,), (jnp.ones_like(gc),))[1]
-    assert float(curv) > 0
-    assert abs(float(slope)) / float(curv) < 1e-12  # Newton distance to the true stationary point
-    assert abs(float(gc - gcp)) < 1e-12 and abs(float(ac - acp)) < 1e-13
-
-
-def test_exact_threshold_values():
-    assert abs(float(jc.threshold_shear(jc.zeta_over_nu(0.5))) ** 2 - 75 / 128) < 1e-15
-    assert abs(float(jc.threshold_shear(jc.zeta_over_nu(0.5, "viscosity"))) ** 2 - 1445 / 1152) < 1e-14
-    # 'viscosity' at alpha = 0.7 has the z of 'gk' at 0.5
-    assert abs(float(jc.zeta_over_nu(0.7, "viscosity")) - 0.25) < 1e-15
+    rows = [dict(zip(cols, r)) for r in ref.THRESHOLD["rows"]]
+    z = np.array([r["z"] for r in rows])
+    s = jc.solve_gas(jc.threshold_shear(z=z), z=z)
+    assert np.all(np.abs(np.asarray(s.gamma)) < 1e-15) and np.all(np.abs(np.asarray(s.M)) < 1e-15)
+    for c, k in (("eta", "eta_th"), ("Pyy", "Pyy_th"), ("Pzz", "Pyy_th"), ("Pxx", "Pxx_th"), ("N", "N_th"),
+                 ("kappa", "kappa_th"), ("phi", "phi_th")):
+        want = np.array([r[k] for r in rows])
+        got = np.asarray(getattr(s, c))
+        assert np.all(np.abs(got - want) < 2e-10 * np.maximum(np.abs(want), 1e-2)), c
 
 
 def test_elastic_small_shear():
@@ -116,6 +125,10 @@ def test_energy_identity_and_F_forms():
     F10, F11, F12, F13 = (F1[:, i] for i in range(4))
     Qx = -(1 / (2 * g)) * (4 * ((1 + z) * F01 - F00) + (1 + z) * F11 - F10 + a**2 * ((1 + z) * F13 - 3 * F12))
     np.testing.assert_allclose(a * Qx / 5, s.phi, rtol=1e-8)
+    # gas_rheology at the root: the trace residual vanishes and the fields equal the solution's
+    rh = jc.gas_rheology(s.gamma, a=a, z=z)
+    assert np.all(np.abs(np.asarray(rh.trace_residual)) < 1e-14)
+    np.testing.assert_allclose(rh.eta, s.eta, rtol=1e-15)
 
 
 def test_ambiguity_table():
@@ -123,68 +136,71 @@ def test_ambiguity_table():
     cols = ref.AMBIGUITY_GK["columns"]
     for row in ref.AMBIGUITY_GK["rows"]:
         z = row[1]
-        for c, v in zip(cols[2:], row[2:]):
-            g = float(c.split("=")[1])
-            F00 = float(jc.F0m(g, z, 0))
-            got = float(pv_imaginary_part(g, z)) / abs(F00)
-            assert abs(got - v) < 0.006 * v, (z, g, got, v)
+        g = np.array([float(c.split("=")[1]) for c in cols[2:]])
+        got = np.asarray(pv_imaginary_part(g, z)) / np.abs(np.asarray(jc.F0m(g, z, 0)))
+        np.testing.assert_allclose(got, row[2:], rtol=0.006)
 
 
-# ---------------------------------------------------------------- gradients
-def test_implicit_gradient_matches_formula():
-    z = 0.25
-    a = jnp.array([0.65, 1.0, 2.0])
-    g = jc.solve_gas(a, z=z).gamma
-    dg = jax.vmap(jax.grad(lambda aa: jc.solve_gas(aa, z=z).gamma))(a)
-    slope = jax.vmap(jax.grad(lambda gg: jc.gas_a2(gg, z)))(g)
-    np.testing.assert_allclose(dg, 2 * a / slope, rtol=1e-12)
+# ---------------------------------------------------------------- gradients (one program, reused)
+A_GRAD = jnp.array([0.65, 0.7, 1.0, 1.3, 2.0])  # both branches at alpha = 0.5 (a_th = 0.765)
+_jac = jax.jit(jax.vmap(jax.jacfwd(lambda a, al: jnp.stack(
+    [getattr(jc.solve_gas(a, alpha=al), k) for k in ("gamma", "eta", "N", "M", "kappa", "phi")]), argnums=(0, 1)),
+    in_axes=(0, None)))
+
+
+def test_implicit_gradient_matches_formula_and_fd():
+    """dγ/da = 2a/∂γa² (implicit function theorem); every output's d/da and d/dα vs central
+    differences of the concrete solve (h = 1e-6: FD error ≲ 1e-9 relative)."""
+    da, dal = (np.asarray(t) for t in _jac(A_GRAD, 0.5))
+    g = jc.solve_gas(A_GRAD, alpha=0.5).gamma
+    slope = jax.vmap(jax.grad(lambda gg: jc.gas_a2(gg, alpha=0.5)))(g)
+    np.testing.assert_allclose(da[:, 0], 2 * A_GRAD / slope, rtol=1e-12)
+    h = 1e-6
+    keys = ("gamma", "eta", "N", "M", "kappa", "phi")
+    val = lambda a, al: np.stack([np.asarray(getattr(jc.solve_gas(a, alpha=al), k)) for k in keys], 1)  # noqa: E731
+    fd_a = (val(A_GRAD + h, 0.5) - val(A_GRAD - h, 0.5)) / (2 * h)
+    fd_al = (val(A_GRAD, 0.5 + h) - val(A_GRAD, 0.5 - h)) / (2 * h)
+    # FD error: h² f'''/6 ~ 1e-12 plus rounding ε_f/h: ε_f ~ 1e-14 for γ, η*, N, M (2e-6 covers
+    # it with room) but ~1e-11 for κ*, φ* (the Ψ₄ floor of THEORY §8.1), i.e. ~1e-5 relative
+    for k in range(6):
+        rtol = 2e-6 if k < 4 else 5e-5
+        np.testing.assert_allclose(da[:, k], fd_a[:, k], rtol=rtol, atol=1e-7)
+        np.testing.assert_allclose(dal[:, k], fd_al[:, k], rtol=rtol, atol=1e-7)
 
 
 def test_check_grads_solve_gas():
-    """Both branches at once (a = 0.7 < a_th, 1.3 > a_th), second order forward, first reverse."""
+    """check_grads, both branches (a = 0.7 < a_th, 1.3 > a_th), first order forward and reverse
+    (second order: tests/test_slow_gradients.py)."""
 
     @jax.jit
     def f(aa, al):
         s = jc.solve_gas(aa * jnp.array([0.7, 1.3]), alpha=al)
-        return jnp.concatenate([s.gamma, s.eta, s.N, s.M, s.kappa, s.phi])
+        return jnp.concatenate([s.gamma, s.eta, s.N, s.M, s.kappa, s.phi, s.a_c])
 
-    check_grads(f, (1.0, 0.5), order=2, modes=("fwd",), atol=1e-6, rtol=1e-5, eps=1e-6)
-    check_grads(f, (1.0, 0.5), order=1, modes=("rev",), atol=1e-6, rtol=1e-5, eps=1e-6)
-
-
-def test_gradient_vs_finite_difference_z():
-    z, a, h = 0.3, 1.1, 1e-6
-    f = lambda zz: jc.solve_gas(a, z=zz).eta
-    v = f(jnp.array([z + h, z - h]))
-    fd = float(v[0] - v[1]) / (2 * h)
-    assert abs(float(jax.grad(f)(z)) - fd) < 1e-7
+    check_grads(f, (1.0, 0.5), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-5, eps=1e-6)
 
 
 def test_gradient_at_elastic_and_threshold():
-    # alpha = 1 (z = 0): derivative in alpha exists and is finite
-    d = jax.grad(lambda al: jc.solve_gas(0.5, alpha=al).gamma)(1.0)
-    assert np.isfinite(d)
-    # at a = a_th both one-sided derivatives agree (gamma is smooth through threshold)
-    z = 0.25
-    ath = float(jc.threshold_shear(z))
-    dg = jax.grad(lambda aa: jc.solve_gas(aa, z=z).gamma)
-    assert abs(float(dg(ath * (1 + 1e-9))) - float(dg(ath * (1 - 1e-9)))) < 1e-6
+    # alpha = 1 (z = 0): derivative in alpha exists and is finite; at a = a_th both one-sided
+    # derivatives agree (gamma is smooth through threshold)
+    ath = float(jc.threshold_shear(alpha=0.5))
+    da, dal = (np.asarray(t) for t in _jac(jnp.array([ath * (1 - 1e-9), ath * (1 + 1e-9), 0.5, 0.5, 0.5]), 0.5))
+    assert abs(da[0, 0] - da[1, 0]) < 1e-6 * abs(da[0, 0])
+    d1 = jax.grad(lambda al: jc.solve_gas(0.5, alpha=al).gamma)(1.0)
+    assert np.isfinite(d1)
 
 
 # ---------------------------------------------------------------- transforms
-def test_jit_vmap_grad_agree():
+def test_jit_vmap_agree():
     a = jnp.linspace(0.62, 2.0, 7)
     plain = jc.solve_gas(a, alpha=0.5)
     one = np.array([float(jc.solve_gas(float(x), alpha=0.5).eta) for x in a[::3]])
     np.testing.assert_allclose(plain.eta[::3], one, rtol=1e-13)
     jitted = jax.jit(lambda x: jc.solve_gas(x, alpha=0.5))(a)
     vm = jax.vmap(lambda x: jc.solve_gas(x, alpha=0.5))(a)
-    for c in GAS_COLS:
+    for c in GAS_COLS + ["a_c", "result"]:
         np.testing.assert_allclose(getattr(jitted, c), getattr(plain, c), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(getattr(vm, c), getattr(plain, c), rtol=1e-12, atol=1e-15)
-    gv = jax.vmap(jax.grad(lambda x: jc.solve_gas(x, alpha=0.5).eta))(a)
-    g1 = jax.jit(jax.grad(lambda x: jc.solve_gas(x, alpha=0.5).eta))
-    np.testing.assert_allclose(gv[::3], [float(g1(x)) for x in a[::3]], rtol=1e-11)
     # vmap over alpha as well
     al = jnp.array([0.3, 0.6, 0.9])
     va = jax.vmap(lambda x: jc.solve_gas(1.2, alpha=x).gamma)(al)
@@ -198,61 +214,37 @@ def test_large_batch_sweep():
     assert bool(jnp.all(jnp.diff(s.gamma) > 0))
 
 
-# ---------------------------------------------------------------- bad input and no-solution
-def test_below_critical_shear():
-    z = 0.25
-    with pytest.raises(ValueError, match="a_c"):
-        jc.solve_gas(0.5, z=z)
-    s = jc.solve_gas(jnp.array([0.5, 0.7]), z=z, errors="nan")
-    assert not bool(s.converged[0]) and np.isnan(s.gamma[0]) and np.isnan(s.eta[0])
-    assert bool(s.converged[1])
-    sj = jax.jit(lambda a: jc.solve_gas(a, z=z))(0.5)
-    assert not bool(sj.converged) and np.isnan(sj.gamma)
+# ---------------------------------------------------------------- result codes and bad input
+def test_result_codes():
+    a = jnp.array([0.5, 0.7, 1.0, -1.0, jnp.nan])
+    s = jc.solve_gas(a, alpha=0.5, errors="nan")
+    R = jc.Result
+    assert np.asarray(s.result).tolist() == [R.BELOW_CRITICAL, R.SUCCESS, R.SUCCESS, R.INVALID_INPUT,
+                                             R.INVALID_INPUT]
+    np.testing.assert_array_equal(np.asarray(s.converged), np.asarray(s.result) == 0)
+    assert np.all(np.isnan(np.asarray(s.gamma)[[0, 3, 4]])) and np.all(np.isnan(np.asarray(s.eta)[[0, 3, 4]]))
+    sj = jax.jit(lambda a, al: jc.solve_gas(a, alpha=al))(jnp.array([1.0, 1.0]), jnp.array([0.5, 1.5]))
+    assert np.asarray(sj.result).tolist() == [R.SUCCESS, R.INVALID_INPUT]
+    with pytest.raises(ValueError, match="BELOW_CRITICAL"):
+        jc.solve_gas(0.5, z=0.25)
 
 
 def test_bad_input_errors():
-    with pytest.raises(ValueError, match="alpha"):
+    with pytest.raises(ValueError, match=r"alpha must lie in \(0, 1\], got 1.5"):
         jc.solve_gas(1.0, alpha=1.5)
-    with pytest.raises(ValueError, match="alpha"):
-        jc.solve_gas(1.0, alpha=0.0)
-    with pytest.raises(ValueError, match="a must"):
-        jc.solve_gas(-1.0, alpha=0.5)
-    with pytest.raises(ValueError, match="z must"):
+    with pytest.raises(ValueError, match=r"alpha must lie in \(0, 1\], got 0$"):
+        jc.solve_gas(1.0, alpha=0)
+    with pytest.raises(ValueError, match=r"a must lie in \[0, inf\), got -1"):
+        jc.solve_gas(-1, alpha=0.5)
+    with pytest.raises(ValueError, match="z must lie"):
         jc.solve_gas(1.0, z=-0.1)
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match="a must be finite"):
         jc.solve_gas(float("nan"), alpha=0.5)
     with pytest.raises(ValueError, match="exactly one"):
         jc.solve_gas(1.0, alpha=0.5, z=0.25)
     with pytest.raises(ValueError, match="model"):
         jc.solve_gas(1.0, alpha=0.5, model="hard-spheres")
+    with pytest.raises(ValueError, match="errors must be one of"):
+        jc.solve_gas(1.0, alpha=0.5, errors="ignore")
     with pytest.raises(jc.PrecisionError):
         jc.solve_gas(jnp.float32(1.0), alpha=0.5)
-
-
-def test_nan_policy_under_jit():
-    f = jax.jit(lambda a, al: jc.solve_gas(a, alpha=al))
-    for a, al in ((-1.0, 0.5), (1.0, 1.5), (jnp.nan, 0.5), (1.0, jnp.inf)):
-        s = f(a, al)
-        assert not bool(s.converged) and np.isnan(s.gamma) and np.isnan(s.eta)
-
-
-def test_critical_for_dedupes_and_matches_critical_point():
-    """Concrete solves compute (γ_c, a_c²) once per distinct z (outside the solve programs):
-    same values as critical_point element by element, NaN/negative z get a placeholder."""
-    from jaxcouette.gas import critical_for
-
-    z = np.array([[0.25, 0.1, 0.25], [0.5, 0.1, 0.25]])
-    gc, a2c = critical_for(z, "default")
-    assert gc.shape == z.shape
-    for zi, g, a2 in zip(z.ravel(), np.asarray(gc).ravel(), np.asarray(a2c).ravel()):
-        g_ref, a_ref = jc.critical_point(zi)
-        assert g == float(g_ref) and abs(a2 - float(a_ref) ** 2) <= 1e-15 * a2
-    gc, a2c = critical_for(np.array([0.25, np.nan, -1.0]), "default")
-    assert np.all(np.isfinite(np.asarray(gc)))
-    # a concrete grid a x z agrees with the traced (jit) path, which computes them inline
-    a = np.linspace(0.7, 2.0, 5)[:, None]
-    zs = np.array([0.1, 0.25, 0.5])[None, :]
-    conc = jc.solve_gas(a, z=zs, errors="nan")
-    jit = jax.jit(lambda a, z: jc.solve_gas(a, z=z, errors="nan"))(a, zs)
-    np.testing.assert_allclose(np.asarray(conc.gamma), np.asarray(jit.gamma), rtol=1e-14, atol=1e-17)
-    np.testing.assert_allclose(np.asarray(conc.a_c), np.asarray(jit.a_c), rtol=1e-14)

@@ -1,4 +1,13 @@
-"""solve_impurity: reference tables, limits, closed forms, gradients, transforms, bad input."""
+"""solve_impurity: 30-digit references, spec tables, limits, closed forms, gradients, transforms,
+result codes, bad input.
+
+References: tests/references/mp30_gamma_chi.json (30-digit mpmath, several μ, ω, α12 ≠ α, both
+presets and branches), THEORY §10.5–10.6 tables (tests/reference_data.py), and the SciPy script
+of jaxcouette.reference for a user-defined collision model.
+"""
+import json
+import pathlib
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -6,9 +15,11 @@ import pytest
 from jax.test_util import check_grads
 
 import jaxcouette as jc
-from jaxcouette.impurity import impurity_residual
+from jaxcouette import reference as mpref
 
 import reference_data as ref
+
+MP30 = json.loads((pathlib.Path(__file__).parent / "references" / "mp30_gamma_chi.json").read_text())
 
 solve = jax.jit(
     lambda a, al, al12, mu, om: jc.solve_impurity(a, alpha=al, alpha12=al12, mass_ratio=mu, size_ratio=om)
@@ -31,6 +42,25 @@ def _table(tab):
     return {c: np.array([r[cols.index(c)] for r in tab["rows"]]) for c in cols}
 
 
+@pytest.mark.parametrize("rule", ["default", "precise"])
+@pytest.mark.parametrize("model", ["gk", "viscosity"])
+def test_mp30_chi_and_rheology(model, rule):
+    """χ(a), η1*, N1, M1 against 30-digit mpmath (relative; absolute below 0.01): "precise" to
+    1e-13; "default" to 1e-12 on the γ >= 0 branch and 3e-12 on γ < 0 (measured 1.1e-12, M1 at
+    α = 0.7, μ = 0.2, a = 0.5: the default rule's principal-value accuracy, as for the gas)."""
+    rows = [r for r in MP30["chi"] if r["model"] == model]
+    f = lambda k: np.array([r[k] for r in rows])  # noqa: E731
+    s = jc.solve_impurity(f("a"), alpha=f("alpha"), alpha12=f("alpha12"), mass_ratio=f("mass_ratio"),
+                          size_ratio=f("size_ratio"), model=model, rule=rule)
+    assert np.all(np.asarray(s.converged))
+    upper = np.asarray(s.gas.gamma) >= 0
+    tol = np.where(upper, 1e-12, 3e-12) if rule == "default" else 1e-13
+    for k, got in (("gamma", s.gas.gamma), ("chi", s.chi), ("eta1", s.eta1), ("N1", s.N1), ("M1", s.M1)):
+        want = np.array([float(r[k]) for r in rows])
+        err = np.abs(np.asarray(got) - want) / np.maximum(np.abs(want), 1e-2)
+        assert np.all(err <= tol), (k, err.max())
+
+
 def test_reference_tables_mu2():
     """THEORY §10.5 ("gk", α = α12 = 0.5, ω = 1, μ = 2), both branches, to 1e-9 (κ1, φ1: 1e-8)."""
     for tab in (ref.IMPURITY_GK_ALPHA0_5_MU2_BY_GAMMA, ref.IMPURITY_GK_ALPHA0_5_MU2_BY_A):
@@ -49,7 +79,7 @@ def test_reference_tables_mu2():
 def test_gamma0_closed_forms():
     """THEORY §7.5 / §10.6: impurity at a = a_th."""
     r = ref.IMPURITY_GAMMA0_GK_ALPHA0_5_MU2
-    s = jax.tree_util.tree_map(lambda x: x[0], S([float(jc.threshold_shear(0.25))]))
+    s = jax.tree_util.tree_map(lambda x: x[0], S([float(jc.threshold_shear(z=0.25))]))
     for k in ("chi", "beta", "z1", "tau", "a_t", "z_t", "eta1", "N1", "Pyy1", "Pzz1", "Pxx1", "kappa1", "phi1"):
         assert abs(float(getattr(s, k)) - r[k]) < 1e-11 * max(abs(r[k]), 1), k
     assert abs(float(s.M1)) < 1e-14
@@ -61,9 +91,8 @@ def test_gamma0_closed_forms():
 @pytest.mark.parametrize("model", ["gk", "viscosity"])
 def test_identical_impurity_is_the_gas(model):
     """μ = ω = 1, α12 = α: χ = 1 and the impurity rheology equals the gas's, on both branches."""
-    z = float(jc.zeta_over_nu(0.5, model))
-    _, ac = jc.critical_point(z)
-    a = jnp.array([float(ac) * 1.02, float(jc.threshold_shear(z)) * 0.97, 1.3, 2.5])
+    cp = jc.critical_point(alpha=0.5, model=model)
+    a = jnp.array([float(cp.a_c) * 1.02, float(cp.a_th) * 0.97, 1.3, 2.5])
     s = S(a, mu=1.0) if model == "gk" else jc.solve_impurity(a, alpha=0.5, mass_ratio=1.0, model=model)
     assert np.all(s.converged)
     assert float(s.gas.gamma[0]) < 0 < float(s.gas.gamma[2])
@@ -85,7 +114,7 @@ def test_homogeneous_cooling_ratio_of_the_laws():
     chi = ref.CHECKS["chi_HCS_alpha0.5_mu2_omega1"]
     for model in ("gk", "viscosity"):
         b, z1, tau = jc.impurity_rates(chi, alpha=0.5, mass_ratio=2.0, model=model)
-        z = float(jc.zeta_over_nu(0.5, model))
+        z = float(jc.zeta_over_nu(0.5, model=model))
         assert abs(float(b * (1 - tau / chi) + z1) - z) < 1e-9
 
 
@@ -95,21 +124,35 @@ def test_viscosity_pole():
     b, z1, _ = jc.impurity_rates(chis, alpha=0.5, mass_ratio=2.0, model="viscosity")
     pole = float(chis[np.argmax(np.asarray(b + z1) > 0)])
     assert abs(pole - 0.080) < 0.002
-    R = impurity_residual(0.05, 1.5, 0.2, alpha=0.5, mass_ratio=2.0, model="viscosity")
+    R = jc.impurity_residual(0.05, a=1.5, gamma=0.2, alpha=0.5, mass_ratio=2.0, model="viscosity")
     assert float(R) == -np.inf
     s = jc.solve_impurity(1.5, alpha=0.5, mass_ratio=2.0, model="viscosity")
     assert bool(s.converged) and float(s.chi) > pole
 
 
-def test_custom_model_equals_preset():
-    from jaxcouette.presets import GK
+def test_custom_model_against_independent_reference():
+    """A user-defined model (the ρ = 2 member of the preset family, z = 1 − α, written by hand as
+    CustomModel laws) solves to the χ of the SciPy script's independent laws with ρ = 2 — and is
+    far from the "gk" χ, so a model that ignored the custom laws would fail."""
+    def laws(chi, *, alpha, alpha12, mass_ratio, size_ratio):
+        mu = mass_ratio
+        size = ((1 + size_ratio) / 2) ** 2
+        speed = jnp.sqrt((1 + chi / mu) / 2)
+        beta = (1 + alpha12) / (1 + alpha) * size * speed
+        z1_gk = (1 - alpha12**2) / (1 + alpha) * size * speed * (1 + mu / chi) / (1 + mu) ** 2
+        z1 = 2 * z1_gk + beta * 2 * mu * (1 - 1 / chi) / (1 + mu) ** 2
+        return beta, z1, ((1 + mu**2) * chi + 2 * mu) / (1 + mu) ** 2
 
-    custom = jc.CustomModel("mine", lambda al: (1 - al) / 2, lambda chi, al, al12, mu, om: GK.rates(
-        chi, alpha=al, alpha12=al12, mu=mu, omega=om))
-    a = np.array([0.7, 1.4])
-    s1 = jc.solve_impurity(a, alpha=0.5, mass_ratio=3.0, model=custom)
-    s2 = S(a, mu=3.0)
-    np.testing.assert_allclose(s1.chi, s2.chi, rtol=1e-13)
+    custom = jc.CustomModel("rho2", lambda al: 1 - al, laws)
+    a = np.array([1.2, 1.6])  # z = 0.5: a_c = 1.0752 < 1.2 < a_th = 1.2990 < 1.6 (both branches)
+    s = jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0, model=custom)
+    want = [mpref.chi_sp(float(x), 0.5, alpha=0.5, alpha12=0.7, mass_ratio=3.0, rho=2.0) for x in a]
+    np.testing.assert_allclose(np.asarray(s.chi), want, rtol=1e-12)
+    gk = jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0)
+    assert np.all(np.abs(np.asarray(gk.chi) / np.asarray(s.chi) - 1) > 0.01)
+    # the family member as a CollisionModel gives the same
+    np.testing.assert_allclose(jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0,
+                                                 model=jc.CollisionModel("rho2", 2.0)).chi, s.chi, rtol=1e-13)
 
 
 # ---------------------------------------------------------------- gradients
@@ -147,15 +190,6 @@ def test_jacfwd_all_parameters_vs_fd():
             v = np.asarray(getattr(s, name))
             fd = (v[2 * i] - v[2 * i + 1]) / (2 * h)
             assert abs(float(J[i][0, k]) - fd) < 1e-6 * max(1.0, abs(fd)), (i, name, float(J[i][0, k]), fd)
-
-
-def test_second_order_gradient():
-    """d²χ/dμ² by nested implicit-function rules vs a central difference of the first derivative."""
-    g1 = jax.jit(jax.vmap(jax.grad(lambda mu: jc.solve_impurity(1.2, alpha=0.6, mass_ratio=mu).chi)))
-    g2 = jax.jit(jax.grad(jax.grad(lambda mu: jc.solve_impurity(1.2, alpha=0.6, mass_ratio=mu).chi)))
-    h = 1e-5
-    d = g1(jnp.array([2.0 + h, 2.0 - h]))
-    assert abs(float(g2(2.0)) - float(d[0] - d[1]) / (2 * h)) < 1e-6
 
 
 def test_gradient_through_gas_root_matches_fd():
@@ -197,3 +231,16 @@ def test_bad_input():
         jc.solve_impurity(1.0, alpha=0.5, mass_ratio=jnp.float32(2.0))
     s = S([1.0], mu=-2.0)  # jitted: NaN policy
     assert not bool(s.converged[0]) and np.isnan(s.chi[0])
+    assert int(s.result[0]) == jc.Result.INVALID_INPUT
+
+
+def test_result_codes():
+    """Why a point has no solution: below a_c (the gas's code), no admissible χ (a heavy impurity on
+    the γ < 0 branch: R(χ) < 0 for every χ in [1e-3, 1e7], checked by a scan), or success."""
+    R = jc.Result
+    s = jc.solve_impurity(jnp.array([0.3, 0.7, 1.0]), alpha=0.5, mass_ratio=1e3, errors="nan")
+    assert np.asarray(s.result).tolist() == [R.BELOW_CRITICAL, R.NO_ADMISSIBLE_CHI, R.SUCCESS]
+    assert np.asarray(s.gas.result).tolist() == [R.BELOW_CRITICAL, R.SUCCESS, R.SUCCESS]
+    np.testing.assert_array_equal(np.asarray(s.converged), np.asarray(s.result) == 0)
+    with pytest.raises(ValueError, match="NO_ADMISSIBLE_CHI"):
+        jc.solve_impurity(0.7, alpha=0.5, mass_ratio=1e3)

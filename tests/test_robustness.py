@@ -1,7 +1,7 @@
 """Robustness under hard and bad input (issue: speed and robustness).
 
-* continuity of the F functions across y = 0 and of every internal branch switch (Gaussian averages
-  at |psi| = 0.01, sigma kernel at |z w/2| = 1e-4, gamma(a) at a = a_th);
+* continuity of the F functions across y = 0 and of γ(a) at a = a_th (the switches of the Gaussian
+  averages and of the σ kernel: tests/test_special.py);
 * sign and monotonicity properties stated in THEORY §4-§7;
 * extreme but valid inputs converge, or say clearly that they did not; every converged solution is
   re-checked against an independent SciPy (quad) evaluation of the residual ("never silently wrong");
@@ -22,58 +22,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy import integrate, special
 
 import jaxcouette as jc
-from jaxcouette.basic import PSI_SWITCH, gaussian_averages, sigma_kernel
+from jaxcouette.reference import F_sp as sp_F, a2_sp as sp_a2
 
 jax.config.update("jax_enable_x64", True)
 
 HYP = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
-NAMES = ("A", "Phi2", "Psi2", "Psi4")
-
-
-# ----------------------------------------------------------------------------- independent SciPy F
-def _sp_averages(psi):
-    if abs(psi) < 0.01:
-        a = p = 0.0
-        for k in range(24, -1, -1):
-            a = a * (-psi) + _df(2 * k - 1)
-            p = p * (-psi) + _df(2 * k + 1)
-        return a, p
-    if psi > 0:
-        th = 1.0 / math.sqrt(2.0 * psi)
-        A = math.sqrt(math.pi) * th * float(special.erfcx(th))
-    else:
-        th = 1.0 / math.sqrt(-2.0 * psi)
-        A = 2.0 * th * float(special.dawsn(th))
-    return A, (1.0 - A) / psi
-
-
-@functools.lru_cache(maxsize=None)
-def _df(n):
-    return 1.0 if n <= 1 else n * _df(n - 2)
-
-
-def sp_F(k, m, y, z):
-    """F_{k,m}(y, z) by scipy.integrate.quad (independent of the package's quadrature)."""
-    if y == 0:
-        return 0.0
-    b = 1.0 + z
-    sig = (lambda w: w) if z == 0 else (lambda w: -(2.0 / z) * math.expm1(-0.5 * z * w))
-
-    def g(w):
-        A, P = _sp_averages(y * sig(w) ** 2)
-        return math.exp(-b * w) * w**m * ((A if k == 0 else P) - 1.0)
-
-    kw = dict(epsabs=1e-15, epsrel=1e-12, limit=400)
-    pts = sorted({0.25, 1.0, 4.0, 16.0} | {f / math.sqrt(2 * abs(y)) for f in (0.3, 1, 3) if f / math.sqrt(2 * abs(y)) < 64})
-    return integrate.quad(g, 0.0, 64.0, points=pts, **kw)[0] + integrate.quad(g, 64.0, np.inf, **kw)[0]
-
-
-def sp_a2(g, z):
-    num = 3.0 * z / (1.0 + z) - 2.0 * sp_F(0, 0, g, z) - sp_F(1, 0, g, z)
-    return num / (2.0 / (1.0 + z) ** 3 + sp_F(1, 2, g, z))
 
 
 def J(m, n, z):
@@ -92,16 +47,6 @@ def _F_and_dF(k, m):
     fn = jc.F0m if k == 0 else jc.F1m
     f = lambda y, z: fn(y, z, m)
     return jax.jit(jax.vmap(jax.value_and_grad(f), in_axes=(0, 0)))
-
-
-@functools.lru_cache(maxsize=None)
-def _averages_and_grads():
-    def one(psi):
-        return jnp.stack(
-            [jnp.stack(jax.value_and_grad(lambda p, i=i: gaussian_averages(p, NAMES)[i])(psi)) for i in range(4)]
-        )
-
-    return jax.jit(jax.vmap(one))
 
 
 # ============================================================================= continuity: y = 0
@@ -137,55 +82,6 @@ def test_F_continuous_across_y0(z, m, k, logh):
     assert abs(d[0] - d[2]) <= 1e-10 * abs(d[1]) + 4 * abs(c2) * h
 
 
-# ============================================================================= continuity: |psi| = 0.01
-# Tolerances (about 3x the jumps measured with jax 0.10.2): the closed forms just above the switch carry
-# the errors of THEORY §8.1; values jump by A 2e-15, Phi2 2e-14, Psi2 9e-13, Psi4 3.6e-11 (relative).
-# Their derivatives lose more digits (each is one order higher in the cancellation of the closed form):
-# measured derivative jumps A' 1.6e-12, Phi2' 5.8e-11, Psi2' 1.5e-9, Psi4' 3.4e-8 (at psi = +0.01; the
-# Dawson side psi = -0.01 is ~10x better). So 1e-10 holds for the values of all four and for A', Phi2'.
-VAL_TOL = {"A": 1e-10, "Phi2": 1e-10, "Psi2": 1e-10, "Psi4": 2e-10}
-DER_TOL = {"A": 1e-10, "Phi2": 2e-10, "Psi2": 5e-9, "Psi4": 1e-7}
-
-
-@pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_gaussian_averages_continuous_at_switch(sign):
-    s = sign * PSI_SWITCH
-    eps = 1e-13
-    psi = jnp.array([s * (1 - eps), s * (1 + eps), s * (1 - 1e-6), s * (1 + 1e-6)])
-    out = np.asarray(_averages_and_grads()(psi))  # (4 psi, 4 names, 2)
-    for i, name in enumerate(NAMES):
-        below, above = out[0, i], out[1, i]
-        # value and derivative just below (series) vs just above (closed form)
-        assert abs(above[0] - below[0]) <= VAL_TOL[name] * abs(below[0]), (name, below, above)
-        assert abs(above[1] - below[1]) <= DER_TOL[name] * abs(below[1]), (name, below, above)
-        # Taylor continuation over 2e-6 |psi_s| from the series side predicts the closed-form side
-        pred = out[2, i, 0] + out[2, i, 1] * (float(psi[3]) - float(psi[2]))
-        assert abs(out[3, i, 0] - pred) <= VAL_TOL[name] * abs(pred) + 1e-14, name
-    # derivative identities hold on both sides: A' = -Psi2, Phi2' = -Psi4
-    for j in (0, 1):
-        assert abs(out[j, 0, 1] + out[j, 2, 0]) <= 1e-10 * out[j, 2, 0]
-        assert abs(out[j, 1, 1] + out[j, 3, 0]) <= 1e-9 * out[j, 3, 0]
-
-
-def test_gaussian_averages_finite_everywhere():
-    psi = jnp.concatenate([-jnp.logspace(-300, 3, 200), jnp.array([0.0]), jnp.logspace(-300, 6, 200)])
-    out = np.asarray(_averages_and_grads()(psi))
-    assert np.all(np.isfinite(out))
-    assert np.allclose(out[200, :, 0], [1.0, 1.0, 1.0, 3.0], rtol=0, atol=0)
-
-
-def test_sigma_kernel_continuous_at_switch():
-    """sigma(w, z) = w E(zw/2): series for |zw/2| < 1e-4; value and d/dz match across the switch."""
-    w = 2.0
-    for x in (1e-4, -1e-4):
-        zb, za = 2 * x / w * (1 - 1e-12), 2 * x / w * (1 + 1e-12)
-        vb, db = jax.value_and_grad(lambda z: sigma_kernel(w, z))(zb)
-        va, da = jax.value_and_grad(lambda z: sigma_kernel(w, z))(za)
-        assert abs(va - vb) <= 1e-14 * abs(vb)
-        assert abs(da - db) <= 1e-10 * abs(db), (x, da, db)
-        assert abs(db - (-(w**2) / 4) * (1 - zb * w / 3)) <= 1e-8 * abs(db)  # d sigma/dz = -w^2/4 + ...
-
-
 # ============================================================================= sign / monotonicity
 @HYP
 @given(y=st.floats(1e-6, 100.0), z=st.floats(0.0, 3.0), m=st.integers(0, 4), k=st.integers(0, 1))
@@ -195,33 +91,6 @@ def test_F_negative_for_positive_y(y, z, m, k):
     if k == 0:
         # dF_{0,m}/dy = -∫ w^m sigma^2 Psi_2 < 0 for y > 0 (Psi_2 > 0) and F_{0,m} decreasing in y
         assert d[0] < 0 and d[3] < 0 and v[3] < v[0]
-
-
-def test_averages_signs():
-    psi = jnp.logspace(-6, 4, 64)
-    out = np.asarray(_averages_and_grads()(jnp.concatenate([psi, -psi[:0]])))
-    A, P2, S2, S4 = out[:, 0, 0], out[:, 1, 0], out[:, 2, 0], out[:, 3, 0]
-    assert np.all((A > 0) & (A < 1) & (P2 > 0) & (P2 < 1) & (S2 > 0) & (S4 > 0))
-    assert np.all(np.diff(A) < 0) and np.all(np.diff(P2) < 0)
-
-
-_a2_grad = jax.jit(jax.vmap(jax.value_and_grad(lambda g, z: jc.gas_a2(g, z)), in_axes=(0, 0)))
-
-
-def test_a2_increasing_for_positive_gamma():
-    """THEORY §5.2: a^2(gamma) increases from a_th^2 with slope "≥ 3.3" on [0, 10], z in [0, 5/6].
-
-    Measured minimum 3.2949 (z = 0, gamma = 10; confirmed independently with SciPy quad), so the
-    spec's 3.3 is a rounded bound: the test uses 3.29.
-    """
-    g = np.concatenate([[0.0], np.logspace(-4, 1, 15)])
-    zs = np.array([0.0, 0.05, 0.25, 0.5, 5 / 6])
-    G, Zs = (x.ravel() for x in np.meshgrid(g, zs))
-    v, d = (np.asarray(t) for t in _a2_grad(jnp.asarray(G), jnp.asarray(Zs)))
-    assert np.all(d >= 3.29), d.min()
-    v = v.reshape(len(zs), len(g))
-    assert np.all(np.diff(v, axis=1) > 0)
-    assert np.allclose(v[:, 0], 1.5 * zs * (1 + zs) ** 2, rtol=1e-15, atol=1e-16)
 
 
 # gas solves: one fixed shape (16,) at alpha = 0.5 and one jitted NaN-policy variant
@@ -254,8 +123,8 @@ def test_gas_monotone_and_signs():
 def test_gamma_continuous_across_threshold():
     """gamma and d gamma/da are continuous at a = a_th (branch switch of the bracket)."""
     z = 0.25
-    ath = float(jc.threshold_shear(z))
-    S = float(jc.threshold_slope(z))
+    ath = float(jc.threshold_shear(z=z))
+    S = float(jc.threshold_slope(z=z))
     eps = 1e-9
     f = jax.jit(jax.vmap(jax.value_and_grad(lambda a: jc.solve_gas(a, z=z, errors="nan").gamma)))
     v, d = (np.asarray(t) for t in f(jnp.array([ath * (1 - eps), ath, ath * (1 + eps)])))
@@ -314,13 +183,6 @@ def test_tiny_shear_relative_accuracy_elastic():
     assert abs(g - 1e-12 / 5) <= 1e-10 * 1e-12 / 5
 
 
-def _impurity():
-    try:
-        return jc.solve_impurity
-    except (ImportError, AttributeError):
-        pytest.skip("solve_impurity not available")
-
-
 _IMP_CASES = [(1e-3, 1.0), (1e3, 1.0), (2.0, 0.1), (2.0, 10.0), (1e-3, 10.0), (1e3, 0.1)]
 # mu = 1e3 at alpha = 0.5: the root lies at chi ≈ 5e3 (SciPy: R(3e3) = -0.065, R(1e4) = +0.058 at a = 1),
 # outside the solver's fixed search interval [1e-3, 1e3]: reported as NaN / converged = False.
@@ -333,7 +195,7 @@ _NO_ROOT_ON_NEGATIVE_BRANCH = {(1e3, 1.0), (1e3, 0.1)}
 @functools.lru_cache(maxsize=None)
 def _imp4(mu, omega):
     a = jnp.array([0.7, 1.0, 2.0, 0.3])  # 0.3 < a_c: must be flagged
-    return a, _impurity()(a, alpha=0.5, alpha12=0.5, mass_ratio=mu, size_ratio=omega, errors="nan")
+    return a, jc.solve_impurity(a, alpha=0.5, alpha12=0.5, mass_ratio=mu, size_ratio=omega, errors="nan")
 
 
 @pytest.mark.parametrize("mu,omega", _IMP_CASES)
@@ -362,10 +224,10 @@ def test_impurity_extreme(mu, omega):
 def test_impurity_heavy_solves_and_no_solution_raises():
     """The heavy impurity (chi ~ 5e3, beyond the old [1e-3, 1e3] search range) now solves with the
     default errors='raise'; a genuine non-existence (a < a_c) is reported by a clear error."""
-    s = _impurity()(1.0, alpha=0.5, alpha12=0.5, mass_ratio=1e3, size_ratio=1.0)
+    s = jc.solve_impurity(1.0, alpha=0.5, alpha12=0.5, mass_ratio=1e3, size_ratio=1.0)
     assert bool(s.converged) and 1e3 < float(s.chi) < 1e4
     with pytest.raises(ValueError, match="a_c"):
-        _impurity()(0.3, alpha=0.5, alpha12=0.5, mass_ratio=1e3, size_ratio=1.0)
+        jc.solve_impurity(0.3, alpha=0.5, alpha12=0.5, mass_ratio=1e3, size_ratio=1.0)
 
 
 def test_impurity_heavy_converges():
@@ -375,7 +237,7 @@ def test_impurity_heavy_converges():
 
 def test_impurity_identical_particles():
     """THEORY §7.6: mu = omega = 1, alpha12 = alpha gives chi = 1 (both branches)."""
-    solve_impurity = _impurity()
+    solve_impurity = jc.solve_impurity
     s = solve_impurity(jnp.array([0.7, 1.0, 2.0, 0.3]), alpha=0.5, alpha12=0.5, mass_ratio=1.0, size_ratio=1.0,
                        errors="nan")
     assert np.allclose(np.asarray(s.chi)[:3], 1.0, rtol=1e-10)
@@ -395,10 +257,7 @@ def test_float32_rejected():
         jc.solve_gas(1.0, alpha=np.float32(0.5))
     with pytest.raises(jc.PrecisionError):
         jax.jit(lambda a: jc.solve_gas(a, alpha=0.5).gamma)(jnp.ones(2, dtype=jnp.float32))
-    try:
-        solve_impurity = jc.solve_impurity
-    except (ImportError, AttributeError):
-        return
+    solve_impurity = jc.solve_impurity
     with pytest.raises(jc.PrecisionError):
         solve_impurity(np.float32(1.0), alpha=0.5, mass_ratio=2.0)
 
@@ -418,10 +277,7 @@ def test_nonfinite_raises_outside_jit(bad):
         jc.solve_gas(1.0, alpha=bad)
     with pytest.raises(ValueError):
         jc.solve_gas(1.0, z=bad)
-    try:
-        solve_impurity = jc.solve_impurity
-    except (ImportError, AttributeError):
-        return
+    solve_impurity = jc.solve_impurity
     with pytest.raises(ValueError):
         solve_impurity(bad, alpha=0.5, mass_ratio=2.0)
     with pytest.raises(ValueError):
@@ -463,10 +319,7 @@ def test_nonfinite_gradient_is_nan():
 
 
 def test_nonfinite_impurity_under_jit(watchdog):
-    try:
-        solve_impurity = jc.solve_impurity
-    except (ImportError, AttributeError):
-        pytest.skip("solve_impurity not available")
+    solve_impurity = jc.solve_impurity
     a = jnp.array([1.0, np.nan, np.inf, 1.0])
     mu = jnp.array([2.0, 2.0, 2.0, np.nan])
     s = jax.jit(lambda a, mu: solve_impurity(a, alpha=0.5, mass_ratio=mu))(a, mu)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxcouette as jc
-from jaxcouette import gas
+from jaxcouette.diagnostics import gamma_iterations
 from jaxcouette.roots import golden_min, implicit_root, newton_bisect
 
 
@@ -42,21 +42,17 @@ def test_gas_newton_iterations_bounded():
     """Regression: with a pure step test (|step| <= 4e-16|γ|) the γ Newton bounced in rounding noise
     and 6.5-9 % of random shear rates hit the 60-iteration cap (mean 12); the chunk holding such a
     point paid 60 iterations for all its points. Now every point stops within 8 (mean ≈ 4)."""
-    z = jnp.asarray(0.25)
-    rule = gas.get_rule("default")
-    gc, a2c = gas._critical(z, rule)
-    ath = float(jnp.sqrt(gas._threshold_a2(z)))
+    cp = jc.critical_point(z=0.25)
+    ath = float(cp.a_th)
     rng = np.random.default_rng(3)
-    a = np.concatenate([rng.uniform(1.001 * float(jnp.sqrt(a2c)), 2.5, 512),
+    a = np.concatenate([rng.uniform(1.001 * float(cp.a_c), 2.5, 512),
                         ath * (1 + np.array([-1e-9, -1e-12, 0.0, 1e-12, 1e-9])), [5.0, 20.0]])
-    a = jnp.asarray(a)
-    f, lo, hi, x0, ftol = gas._gamma_bracket(a, jnp.full_like(a, 0.25), gc, rule)
-    g, its = jax.jit(lambda: newton_bisect(f, lo, hi, x0, ftol=ftol, return_iterations=True))()
-    its = np.asarray(its)
+    d = gamma_iterations(a, z=0.25)
+    its = np.asarray(d.iterations)
     assert its.max() <= 8 and its.mean() < 5.0, (its.max(), its.mean())
-    np.testing.assert_allclose(np.asarray(f(g)), 0.0, atol=1e-13 * float(jnp.max(a**2)))
+    np.testing.assert_allclose(np.asarray(d.residual), 0.0, atol=1e-13 * float(np.max(a**2)))
     # the same roots as the public solver, to the rounding floor of γ (~eps a²/S absolute)
-    np.testing.assert_allclose(np.asarray(g), np.asarray(jc.solve_gas(a, z=0.25).gamma), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(d.gamma), np.asarray(jc.solve_gas(a, z=0.25).gamma), rtol=1e-13, atol=1e-15)
 
 
 def test_golden_min_and_implicit_root():

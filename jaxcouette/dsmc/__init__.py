@@ -19,7 +19,8 @@ from __future__ import annotations
 import math
 
 from .scene import (MEAN_FREE_PATH, SAMPLE_CHOICES, Gas, Impurity, LeesEdwards, Scene, Walls,
-                    couette_scene, usf_scene, _num)
+                    couette_scene, usf_scene)
+from .._validate import scalar
 from .simulate import SimulationResult, SpeciesState, State, init_state, load_result, simulate
 from .measure import measure, profiles, cell_moments, jackknife
 
@@ -72,13 +73,13 @@ def run_couette(*, alpha, wall_speed, wall_temperature=1.0, length=8.0 / math.sq
     Limits: a bulk exists only when the channel is several mean free paths wide
     (length ≳ 5); for a < a_th (γ < 0) the theory is a principal-value continuation (§6).
     """
-    _num("alpha", alpha, 0.0, 1.0, lo_open=True)
-    _num("wall_speed", wall_speed)
-    _num("wall_temperature", wall_temperature, 0.0, lo_open=True)
-    _num("length", length, 0.0, lo_open=True)
-    _num("particles", particles, 2, integer=True)
-    _num("steps", steps, 1, integer=True)
-    _num("dt", dt, 0.0, lo_open=True)
+    scalar("alpha", alpha, 0.0, 1.0, lo_open=True)
+    scalar("wall_speed", wall_speed)
+    scalar("wall_temperature", wall_temperature, 0.0, lo_open=True)
+    scalar("length", length, 0.0, lo_open=True)
+    scalar("particles", particles, 2, integer=True)
+    scalar("steps", steps, 1, integer=True)
+    scalar("dt", dt, 0.0, lo_open=True)
     if transient is None:
         transient = (3 * steps) // 8
     L_sim = float(length) * MEAN_FREE_PATH
@@ -106,9 +107,9 @@ def run_usf(*, alpha, shear_rate=None, particles=20_000, steps=4000, key=0, mode
     Returns:
         dict a, eta, N, M, Pyy (and impurity chi, eta1, N1, M1, Pyy1) with ``_err`` keys.
     """
-    from ..presets import get_model
+    from ..models import get_model
 
-    _num("alpha", alpha, 0.0, 1.0, lo_open=True)
+    scalar("alpha", alpha, 0.0, 1.0, lo_open=True)
     z = float(get_model(model).z(float(alpha)))
     if shear_rate is None:
         shear_rate = math.sqrt(1.5 * z * (1 + z) ** 2)

@@ -25,7 +25,8 @@ import dataclasses
 import math
 from typing import Optional, Tuple, Union
 
-from ..presets import CollisionModel, CustomModel, get_model
+from .._validate import scalar
+from ..models import CollisionModel, CustomModel, get_model
 
 __all__ = [
     "MEAN_FREE_PATH",
@@ -45,35 +46,6 @@ MEAN_FREE_PATH = math.sqrt(2.0)
 SAMPLE_CHOICES = ("density", "velocity", "temperature", "pressure", "heat_flux")
 
 
-def _num(name, x, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
-    """Validate a Python scalar; raise ValueError naming the parameter and the allowed range."""
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or (integer and not isinstance(x, int)):
-        try:
-            import numpy as np
-
-            if integer and isinstance(x, np.integer):
-                x = int(x)
-            elif not integer and isinstance(x, (np.floating, np.integer)):
-                x = float(x)
-            else:
-                raise TypeError
-        except TypeError:
-            kind = "an integer" if integer else "a real number"
-            raise ValueError(f"{name} must be {kind}, got {x!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {x!r}")
-    bad = (lo is not None and (x <= lo if lo_open else x < lo)) or (
-        hi is not None and (x >= hi if hi_open else x > hi)
-    )
-    if bad:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ValueError(
-            f"{name} must lie in {lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}, got {x!r}"
-        )
-    return x
-
-
 @dataclasses.dataclass(frozen=True)
 class Walls:
     """Two diffuse walls at ``y = ±length/2`` moving along x at ``±wall_speed/2``.
@@ -89,9 +61,9 @@ class Walls:
     wall_temperature: float = 1.0
 
     def __post_init__(self):
-        _num("length", self.length, 0.0, lo_open=True)
-        _num("wall_speed", self.wall_speed)
-        _num("wall_temperature", self.wall_temperature, 0.0, lo_open=True)
+        scalar("length", self.length, 0.0, lo_open=True)
+        scalar("wall_speed", self.wall_speed)
+        scalar("wall_temperature", self.wall_temperature, 0.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,9 +86,9 @@ class LeesEdwards:
     initial_temperature: float = 1.0
 
     def __post_init__(self):
-        _num("length", self.length, 0.0, lo_open=True)
-        _num("shear_rate", self.shear_rate)
-        _num("initial_temperature", self.initial_temperature, 0.0, lo_open=True)
+        scalar("length", self.length, 0.0, lo_open=True)
+        scalar("shear_rate", self.shear_rate)
+        scalar("initial_temperature", self.initial_temperature, 0.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,8 +107,8 @@ class Gas:
     model: Union[str, CollisionModel, CustomModel] = "gk"
 
     def __post_init__(self):
-        _num("particles", self.particles, 2, integer=True)
-        _num("alpha", self.alpha, 0.0, 1.0, lo_open=True)
+        scalar("particles", self.particles, 2, integer=True)
+        scalar("alpha", self.alpha, 0.0, 1.0, lo_open=True)
         get_model(self.model)
 
     @property
@@ -163,11 +135,11 @@ class Impurity:
     alpha12: Optional[float] = None
 
     def __post_init__(self):
-        _num("impurity particles", self.particles, 2, integer=True)
-        _num("mass_ratio", self.mass_ratio, 0.0, lo_open=True)
-        _num("size_ratio", self.size_ratio, 0.0, lo_open=True)
+        scalar("impurity particles", self.particles, 2, integer=True)
+        scalar("mass_ratio", self.mass_ratio, 0.0, lo_open=True)
+        scalar("size_ratio", self.size_ratio, 0.0, lo_open=True)
         if self.alpha12 is not None:
-            _num("alpha12", self.alpha12, 0.0, 1.0, lo_open=True)
+            scalar("alpha12", self.alpha12, 0.0, 1.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,9 +172,9 @@ class Scene:
             raise ValueError(f"gas must be a Gas, got {type(self.gas).__name__}")
         if self.impurity is not None and not isinstance(self.impurity, Impurity):
             raise ValueError(f"impurity must be an Impurity or None, got {type(self.impurity).__name__}")
-        _num("cells", self.cells, 1, integer=True)
-        _num("dt", self.dt, 0.0, lo_open=True)
-        _num("sample_every", self.sample_every, 1, integer=True)
+        scalar("cells", self.cells, 1, integer=True)
+        scalar("dt", self.dt, 0.0, lo_open=True)
+        scalar("sample_every", self.sample_every, 1, integer=True)
         sample = tuple(self.sample)
         for s in sample:
             if s not in SAMPLE_CHOICES:

@@ -44,8 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..presets import get_model
-from .scene import Scene, Walls, LeesEdwards, _num
+from ..models import get_model
+from .._validate import scalar
+from .scene import Scene, Walls, LeesEdwards
 
 __all__ = ["SpeciesState", "State", "SimulationResult", "init_state", "simulate", "load_result"]
 
@@ -368,7 +369,7 @@ def _step(scene: Scene, tables, state: State, sample: bool):
         chi = T1 / jnp.maximum(T2mid, 1e-300)
         chi = jnp.where(T2mid > 0, chi, 1.0)
         beta, z1, _ = model.rates(chi, alpha=scene.gas.alpha, alpha12=scene.alpha12,
-                                  mu=mu, omega=float(scene.impurity.size_ratio))
+                                  mass_ratio=mu, size_ratio=float(scene.impurity.size_ratio))
         nu12 = beta * nu2
         if scene.has_impurity_drag:
             zeta12 = z1 * nu2
@@ -603,10 +604,10 @@ def simulate(scene: Scene, *, key, steps: int, transient: int = 0, blocks: int =
     Returns:
         :class:`SimulationResult`.
     """
-    _num("steps", steps, 1, integer=True)
-    _num("transient", transient, 0, integer=True)
-    _num("blocks", blocks, 1, integer=True)
-    _num("chunk_steps", chunk_steps, 1, integer=True)
+    scalar("steps", steps, 1, integer=True)
+    scalar("transient", transient, 0, integer=True)
+    scalar("blocks", blocks, 1, integer=True)
+    scalar("chunk_steps", chunk_steps, 1, integer=True)
     if transient >= steps:
         raise ValueError(f"transient must lie in [0, steps) = [0, {steps}), got {transient}")
     every = scene.sample_every

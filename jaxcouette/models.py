@@ -31,19 +31,32 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
+
+from ._validate import check_real
 
 __all__ = [
     "CollisionModel",
     "CustomModel",
+    "ImpurityRates",
     "GK",
     "VISCOSITY",
+    "PRESETS",
     "get_model",
     "zeta_over_nu",
     "impurity_rates",
+    "resolve_z",
 ]
+
+
+class ImpurityRates(NamedTuple):
+    """The impurity laws at a temperature ratio χ (all dimensionless: rates over ν₂, τ = T₁₂/T₂)."""
+
+    beta: object
+    z1: object
+    tau: object
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,14 +80,15 @@ class CollisionModel:
         """Gas ratio ``z = zeta_2/nu_2 = rho (1 - alpha)/2``."""
         return self.rho * (1.0 - alpha) / 2.0
 
-    def rates(self, chi, *, alpha, alpha12, mu, omega):
-        """Impurity laws ``(beta, z1, tau)`` at temperature ratio ``chi`` (all / nu_2 or / T_2)."""
-        beta, z1_gk, tau = _gk_rates(chi, alpha, alpha12, mu, omega)
+    def rates(self, chi, *, alpha, alpha12, mass_ratio, size_ratio):
+        """Impurity laws :class:`ImpurityRates` ``(beta, z1, tau)`` at temperature ratio ``chi``."""
+        beta, z1_gk, tau = _gk_rates(chi, alpha, alpha12, mass_ratio, size_ratio)
         if self.rho == 1.0:
-            return beta, z1_gk, tau
+            return ImpurityRates(beta, z1_gk, tau)
+        mu = mass_ratio
         one_minus_tau_over_chi = 2.0 * mu * (1.0 - 1.0 / chi) / (1.0 + mu) ** 2
         z1 = self.rho * z1_gk + (self.rho - 1.0) * beta * one_minus_tau_over_chi
-        return beta, z1, tau
+        return ImpurityRates(beta, z1, tau)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,8 +98,9 @@ class CustomModel:
     Args:
         name: label.
         z_of_alpha: ``alpha -> z`` (gas cooling rate / collision frequency).
-        rates_fn: ``(chi, alpha, alpha12, mu, omega) -> (beta, z1, tau)``, JAX-traceable and smooth
-            in every argument (it is differentiated by the implicit-function rule).
+        rates_fn: ``rates_fn(chi, *, alpha, alpha12, mass_ratio, size_ratio) -> (beta, z1, tau)``,
+            JAX-traceable and smooth in every argument (it is differentiated by the
+            implicit-function rule); called with keyword arguments.
     """
 
     name: str
@@ -95,10 +110,11 @@ class CustomModel:
     def z(self, alpha):
         return self.z_of_alpha(alpha)
 
-    def rates(self, chi, *, alpha, alpha12, mu, omega):
+    def rates(self, chi, *, alpha, alpha12, mass_ratio, size_ratio):
         if self.rates_fn is None:
             raise ValueError(f"model {self.name!r} has no impurity laws (rates_fn)")
-        return self.rates_fn(chi, alpha, alpha12, mu, omega)
+        return ImpurityRates(*self.rates_fn(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio,
+                                            size_ratio=size_ratio))
 
 
 def _gk_rates(chi, alpha, alpha12, mu, omega):
@@ -112,35 +128,59 @@ def _gk_rates(chi, alpha, alpha12, mu, omega):
 
 GK = CollisionModel("gk", 1.0)
 VISCOSITY = CollisionModel("viscosity", 5.0 / 3.0)
-_PRESETS = {"gk": GK, "viscosity": VISCOSITY}
+PRESETS = {"gk": GK, "viscosity": VISCOSITY}
 
 
 def get_model(model) -> CollisionModel | CustomModel:
     """Return the model object for a preset name or pass a model object through."""
     if isinstance(model, (CollisionModel, CustomModel)):
         return model
-    if isinstance(model, str) and model in _PRESETS:
-        return _PRESETS[model]
+    if isinstance(model, str) and model in PRESETS:
+        return PRESETS[model]
     raise ValueError(
-        f"model must be one of {sorted(_PRESETS)} or a CollisionModel/CustomModel, got {model!r}"
+        f"model must be one of {sorted(PRESETS)} or a CollisionModel/CustomModel, got {model!r}"
     )
 
 
-def zeta_over_nu(alpha, model="gk"):
+def zeta_over_nu(alpha, *, model="gk"):
     r"""Gas cooling rate over collision frequency, :math:`z = \zeta_2/\nu_2`.
 
     ``"gk"``: :math:`z = (1-\alpha)/2`; ``"viscosity"``: :math:`z = (5/6)(1-\alpha)`.
-    ``alpha`` must lie in (0, 1]; under ``jit`` no check is made.
+    ``alpha`` must lie in (0, 1] (checked on concrete values; NaN outside under ``jit``).
     """
-    from ._validate import check_range
+    m = get_model(model)
+    check_real("alpha", alpha, 0.0, 1.0, lo_open=True)
+    alpha = jnp.asarray(alpha, dtype=float)
+    return jnp.where((alpha > 0) & (alpha <= 1), m.z(alpha), jnp.nan)
 
-    check_range("alpha", alpha, 0.0, 1.0, lo_open=True)
-    return get_model(model).z(jnp.asarray(alpha, dtype=float))
+
+def resolve_z(alpha, z, model, *, check=True):
+    """z from either ``alpha`` (through the preset ``model``) or directly (exactly one of them).
+
+    With ``check`` (a concrete call that raises on bad input) invalid values raise ``ValueError``;
+    otherwise they become NaN (the documented NaN policy). Returns a float array.
+    """
+    if (alpha is None) == (z is None):
+        raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
+    if z is None:
+        m = get_model(model)
+        check_real("alpha", alpha, 0.0, 1.0, lo_open=True, values=check)
+        alpha = jnp.asarray(alpha, dtype=float)
+        return jnp.where((alpha > 0) & (alpha <= 1), m.z(alpha), jnp.nan)
+    check_real("z", z, 0.0, None, values=check)
+    z = jnp.asarray(z, dtype=float)
+    return jnp.where(z >= 0, z, jnp.nan)
 
 
 def impurity_rates(chi, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk"):
-    r"""The impurity laws :math:`(\beta, z_1, \tau)` of the chosen preset at :math:`\chi = T_1/T_2`."""
+    r"""The impurity laws :class:`ImpurityRates` :math:`(\beta, z_1, \tau)` of the chosen model at
+    :math:`\chi = T_1/T_2` (THEORY §2); ``alpha12`` defaults to ``alpha``. Inputs broadcast."""
+    m = get_model(model)
     alpha12 = alpha if alpha12 is None else alpha12
-    return get_model(model).rates(
-        jnp.asarray(chi, dtype=float), alpha=alpha, alpha12=alpha12, mu=mass_ratio, omega=size_ratio
-    )
+    check_real("chi", chi, 0.0, None, lo_open=True)
+    check_real("alpha", alpha, 0.0, 1.0, lo_open=True)
+    check_real("alpha12", alpha12, 0.0, 1.0, lo_open=True)
+    check_real("mass_ratio", mass_ratio, 0.0, None, lo_open=True)
+    check_real("size_ratio", size_ratio, 0.0, None, lo_open=True)
+    f = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731
+    return m.rates(f(chi), alpha=f(alpha), alpha12=f(alpha12), mass_ratio=f(mass_ratio), size_ratio=f(size_ratio))

@@ -39,7 +39,7 @@ import numpy as np
 from jax import lax
 from jax.scipy.special import dawsn
 
-__all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "PSI_SWITCH"]
+__all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "erfcx", "PSI_SWITCH"]
 
 PSI_SWITCH = 0.01
 N_SERIES = 40
@@ -128,6 +128,14 @@ def _erfcx_pos(x):
         num, den = (num + _CODY_P[i]) * zsq, (den + _CODY_Q[i]) * zsq
     r_large = (_INV_SQRT_PI - zsq * (num + _CODY_P[4]) / (den + _CODY_Q[4])) / xl
     return jnp.where(small, r_small, jnp.where(mid, r_mid, r_large))
+
+
+def erfcx(x):
+    r"""Scaled complementary error function :math:`e^{x^2}\mathrm{erfc}(x)` for :math:`x \ge 0`
+    (W. J. Cody's rational approximations; relative error <= 4.9e-16 on (0, 7.5], the range A(ψ)
+    uses; jax.scipy's version: 1.0e-15). NaN for x < 0 (not needed by the theory)."""
+    x = jnp.asarray(x, dtype=float)
+    return jnp.where(x >= 0, _erfcx_pos(jnp.where(x >= 0, x, 1.0)), jnp.nan)
 
 
 @jax.custom_jvp
