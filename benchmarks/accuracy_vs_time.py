@@ -102,7 +102,7 @@ def main(argv=None):
         for r in rows:
             w.writerow({k: r.get(k, "") for k in keys})
     print(f"\nmachine: {machine}; F batch {nF}, solver batch {nS}")
-    print(f"| rule | nodes | max rel err y>0 | y<0 | µs per F | gas µs/pt | gas+grad µs/pt | impurity µs/pt | imp+grad µs/pt |")
+    print("| rule | nodes | max rel err y>0 | y<0 | µs per F | gas µs/pt | gas+grad µs/pt | impurity µs/pt | imp+grad µs/pt |")
     print("|---|---|---|---|---|---|---|---|---|")
     fmt = lambda v: "" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
     for r in rows:

@@ -40,7 +40,6 @@ import functools
 import math
 import os
 import platform
-import sys
 import time
 
 import jax

@@ -19,7 +19,6 @@ import argparse
 import json
 import math
 import pathlib
-import platform
 import sys
 import time
 
@@ -38,12 +37,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _versions():
-    import jax
+    from .metadata import run_metadata
 
-    import jaxcouette as jc
-
-    return dict(jaxcouette=jc.__version__, jax=jax.__version__, numpy=np.__version__,
-                python=platform.python_version(), machine=platform.platform())
+    m = run_metadata()
+    return {"versions": m["versions"], "machine": m["machine"], "time": m["time"]}
 
 
 def _floats(text):
@@ -67,33 +64,9 @@ def _positive_int(text):
 
 
 def _jsonable(x):
-    """Convert results (dicts, namedtuples, dataclasses, arrays) into JSON-able objects."""
-    import dataclasses
+    from .metadata import jsonable
 
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if hasattr(x, "_asdict"):
-        return _jsonable(x._asdict())
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return _jsonable(dataclasses.asdict(x))
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (str, bool, int)) or x is None:
-        return x
-    if isinstance(x, float):
-        return x if math.isfinite(x) else str(x)
-    try:
-        a = np.asarray(x)
-    except Exception:
-        return str(x)
-    if a.dtype.kind in "fc" and a.ndim == 0:
-        return _jsonable(float(a))
-    if a.dtype.kind in "iub" and a.ndim == 0:
-        return a.item()
-    if a.dtype.kind in "fiub":
-        return [_jsonable(v) for v in a.tolist()]
-    return str(x)
-
+    return jsonable(x)
 
 # -------------------------------------------------------------------------------- figures
 def cmd_figures(args):
@@ -120,16 +93,7 @@ def cmd_figures(args):
 
 
 # ---------------------------------------------------------------------------------- sweep
-_GAS_COLS = ("gamma", "eta", "Pxx", "Pyy", "Pzz", "N", "M", "kappa", "phi", "ambiguity", "converged")
-_IMP_COLS = ("chi", "eta1", "N1", "M1", "Pxx1", "Pyy1", "Pzz1", "kappa1", "phi1")
-
-
 def cmd_sweep(args):
-    import jax
-    import jax.numpy as jnp
-
-    import jaxcouette as jc
-
     imp = args.system == "impurity"
     lists = {"alpha": args.alpha}
     if imp:
@@ -154,55 +118,40 @@ def cmd_sweep(args):
             c[scan] = v
         combos.append(c)
 
+    from . import sweep
+
     out = pathlib.Path(args.out)
     if out.suffix.lower() != ".csv":
         out = out.with_suffix(".csv") if out.suffix else out / "sweep.csv"
-    out.parent.mkdir(parents=True, exist_ok=True)
     param_cols = list(lists)
-    cols = param_cols + ["a", "a2"] + list(_GAS_COLS) + (list(_IMP_COLS) if imp else [])
-    rows, info = [], []
+    columns, info = {}, []
     t0 = time.perf_counter()
     for i, c in enumerate(combos):
-        z = float(jc.zeta_over_nu(c["alpha"], model=args.model))
-        cp = jc.critical_point(z=z)
-        gc, ac = float(cp.gamma_c), float(cp.a_c)
-        ath = float(jc.threshold_shear(z=z))
-        a_min = ac * (1 + 1e-6) if args.a_min is None else args.a_min
-        a_max = args.a_max
-        if not a_max > a_min:
-            raise CLIError(f"--a-max ({a_max}) must exceed --a-min ({a_min:.6g})")
-        a = np.linspace(a_min, a_max, args.points)
+        a, cp = sweep.shear_grid(alpha=c["alpha"], model=args.model, a_min=args.a_min, a_max=args.a_max,
+                                 points=args.points, with_threshold=False)
         label = ", ".join(f"{k} = {v:g}" for k, v in c.items() if v is not None)
-        print(f"[sweep {i + 1}/{len(combos)}] {args.system}: {label}; a_c = {ac:.6f}, a_th = {ath:.6f}; "
-              f"{args.points} shear rates in [{a_min:.6g}, {a_max:.6g}] ...", flush=True)
+        print(f"[sweep {i + 1}/{len(combos)}] {args.system}: {label}; a_c = {float(cp.a_c):.6f}, "
+              f"a_th = {float(cp.a_th):.6f}; {a.size} shear rates in [{a[0]:.6g}, {a[-1]:.6g}] ...", flush=True)
         t1 = time.perf_counter()
+        block = {k: np.full_like(a, np.nan if c[k] is None else c[k]) for k in param_cols}
+        block.update(sweep.gas_table(a, alpha=c["alpha"], model=args.model))
         if imp:
-            s = jc.solve_impurity(jnp.asarray(a), alpha=c["alpha"], alpha12=c["alpha12"],
-                                  mass_ratio=c["mass_ratio"], size_ratio=c["size_ratio"],
-                                  model=args.model)
-            s = jax.block_until_ready(s)
-            g = s.gas
-        else:
-            g = jax.block_until_ready(jc.solve_gas(jnp.asarray(a), z=z))
-            s = None
-        block = [np.full_like(a, np.nan if c[k] is None else c[k]) for k in param_cols] + [a, a**2]
-        block += [np.asarray(getattr(g, k), dtype=float) for k in _GAS_COLS]
-        if imp:
-            block += [np.asarray(getattr(s, k), dtype=float) for k in _IMP_COLS]
-            block[-len(_IMP_COLS) - 1] = np.asarray(s.converged, dtype=float)  # 'converged' column
-        rows.append(np.column_stack(block))
-        n_ok = int(np.sum(rows[-1][:, cols.index("converged")]))
+            it = sweep.impurity_table(a, alpha=c["alpha"], alpha12=c["alpha12"], mass_ratio=c["mass_ratio"],
+                                      size_ratio=c["size_ratio"], model=args.model)
+            block["gas_result"] = block.pop("result")
+            block.update({k: it[k] for k in sweep.IMPURITY_COLUMNS})
+        block["converged"] = (block["result"] == 0).astype(float)
+        for k, v in block.items():
+            columns.setdefault(k, []).append(v)
         print(f"[sweep {i + 1}/{len(combos)}]   done in {time.perf_counter() - t1:.2f} s, "
-              f"{n_ok}/{args.points} converged", flush=True)
-        info.append(dict(c, z=z, a_c=ac, a_th=ath, gamma_c=gc, a_min=a_min, a_max=a_max))
-    data = np.vstack(rows)
-    np.savetxt(out, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
-    meta = dict(system=args.system, model=args.model, points=args.points, scanned=scan,
-                parameters=info, columns=cols, seconds=time.perf_counter() - t0,
-                command=" ".join([PROG] + list(args.argv)), **_versions())
-    side = out.with_suffix(".json")
-    side.write_text(json.dumps(_jsonable(meta), indent=2))
-    print(f"wrote {out} ({data.shape[0]} rows) and {side}")
+              f"{int(block['converged'].sum())}/{a.size} converged", flush=True)
+        info.append(dict(c, z=float(cp.z), a_c=float(cp.a_c), a_th=float(cp.a_th), gamma_c=float(cp.gamma_c),
+                         a_min=float(a[0]), a_max=float(a[-1])))
+    columns = {k: np.concatenate(v) for k, v in columns.items()}
+    csv, side = sweep.write_table(columns, out, system=args.system, model=args.model, points=args.points,
+                                  scanned=scan, parameters=info, seconds=time.perf_counter() - t0,
+                                  command=" ".join([PROG] + list(args.argv)))
+    print(f"wrote {csv} ({columns['a'].size} rows) and {side}")
     return 0
 
 

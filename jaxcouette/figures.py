@@ -16,7 +16,6 @@ import csv
 import json
 import math
 import pathlib
-import platform
 import time
 
 import numpy as np
@@ -39,38 +38,21 @@ def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=24
     """Theory on a grid a_c < a <= a_max (clustered near a_c, where γ(a) has a vertical tangent).
 
     Returns a dict of numpy arrays: ``a, a2, gamma, branch`` (+1 for γ >= 0, −1 for the γ < 0
-    continuation) and ``chi_mu<μ>, eta1_mu<μ>, N1_mu<μ>, M1_mu<μ>`` for every mass ratio, plus the
-    scalars ``a_th, a_c, gamma_c, z``.
+    continuation), the gas rheology and ``chi_mu<μ>, eta1_mu<μ>, N1_mu<μ>, M1_mu<μ>`` for every mass
+    ratio, plus the scalars ``a_th, a_c, gamma_c, z``.
     """
-    import jax
-    import jax.numpy as jnp
+    from .sweep import gas_table, impurity_table, shear_grid
 
-    import jaxcouette as jc
-    from jaxcouette.impurity import solve_impurity
-
-    z = float(jc.zeta_over_nu(alpha, model=model))
-    cp = jc.critical_point(z=z)
-    gc, ac = float(cp.gamma_c), float(cp.a_c)
-    ath = float(jc.threshold_shear(z=z))
-    if not a_max > ath:
-        raise ValueError(f"a_max = {a_max} must exceed a_th = {ath:.6g}")
-    # a - a_c ∝ s² near the turning point; include a_th exactly (the branch joint)
-    s = np.linspace(0.0, 1.0, int(points))
-    a = ac + (a_max - ac) * s**2
-    a[0] = ac * (1 + 1e-9)
-    a = np.unique(np.concatenate([a, [ath]]))
-    mus = np.asarray(mass_ratios, dtype=float)
-    solve = jax.jit(lambda a, mu: solve_impurity(a, alpha=alpha, mass_ratio=mu, model=model))
-    sol = jax.block_until_ready(solve(jnp.asarray(a)[:, None], jnp.asarray(mus)[None, :]))
-    gamma = np.asarray(sol.gas.gamma[:, 0], dtype=float)
-    out = {"a": a, "a2": a**2, "gamma": gamma, "branch": np.where(a >= ath, 1.0, -1.0),
-           "eta": np.asarray(sol.gas.eta[:, 0]), "N": np.asarray(sol.gas.N[:, 0]),
-           "M": np.asarray(sol.gas.M[:, 0])}
-    for j, mu in enumerate(mus):
-        for c in ("chi", "eta1", "N1", "M1"):
-            out[f"{c}_mu{mu:g}"] = np.asarray(getattr(sol, c)[:, j], dtype=float)
-    out["converged"] = np.asarray(jnp.all(sol.converged, axis=1), dtype=float)
-    out.update(a_th=ath, a_c=ac, gamma_c=gc, z=z)
+    a, cp = shear_grid(alpha=alpha, model=model, a_max=a_max, points=points, cluster=True)
+    if not a_max > float(cp.a_th):
+        raise ValueError(f"a_max = {a_max} must exceed a_th = {float(cp.a_th):.6g}")
+    a[0] = float(cp.a_c) * (1 + 1e-9)
+    out = gas_table(a, alpha=alpha, model=model)
+    imp = impurity_table(a, alpha=alpha, mass_ratio=mass_ratios, model=model)
+    out.update(imp)
+    ok = np.all([imp[f"result_mu{mu:g}"] == 0 for mu in np.atleast_1d(mass_ratios)], axis=0) & (out["result"] == 0)
+    out["converged"] = ok.astype(float)
+    out.update(a_th=float(cp.a_th), a_c=float(cp.a_c), gamma_c=float(cp.gamma_c), z=float(cp.z))
     return out
 
 
@@ -114,15 +96,12 @@ def load_cached_points(path=CACHE_FILE):
 
 
 def save_cache(points, path, settings):
-    import jax
-
-    import jaxcouette as jc
+    from .metadata import run_metadata
 
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(settings, jaxcouette=jc.__version__, jax=jax.__version__,
-                python=platform.python_version(), machine=platform.platform())
-    path.write_text(json.dumps({"settings": meta, "points": points}, indent=1))
+    meta = run_metadata(**settings)
+    path.write_text(json.dumps({"settings": dict(settings, **meta), "points": points}, indent=1))
 
 
 # ---------------------------------------------------------------------------------- output
@@ -145,13 +124,14 @@ def write_points_csv(points, path):
             w.writerow(p)
 
 
-def _branch_plot(ax, th, y, ls, label):
+def _branch_plot(ax, th, y, ls, label, color=None):
+    """γ >= 0 branch in black (or ``color``), the γ < 0 continuation in blue (or ``color``, faded)."""
     a2, m = th["a2"], th["branch"] > 0
-    ax.plot(a2[m], y[m], ls, color="k", lw=1.6, label=label)
+    ax.plot(a2[m], y[m], ls, color=color or "k", lw=1.6, label=label)
     mm = ~m
     # join the two branches at a_th
     idx = np.concatenate([np.nonzero(mm)[0], [np.argmax(m)]])
-    ax.plot(a2[idx], y[idx], ls, color="tab:blue", lw=1.6)
+    ax.plot(a2[idx], y[idx], ls, color=color or "tab:blue", alpha=0.45 if color else 1.0, lw=1.6)
 
 
 def _points(ax, pts, key, solid, label, color="k", marker="o"):
@@ -184,7 +164,7 @@ def _panel(ax, name, th, pts):
     if name == "1a":
         _branch_plot(ax, th, th["gamma"], "-", "theory")
         # the impurity is a tracer: runs with the same key share the gas, so plot each U_w once
-        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, "DSMC")
+        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$\gamma$")
         ax.set_title(r"(a) curvature parameter $\gamma$")
@@ -192,22 +172,22 @@ def _panel(ax, name, th, pts):
     elif name == "1b":
         _branch_plot(ax, th, th["chi_mu2"], "-", r"theory, $\mu=2$")
         _branch_plot(ax, th, th["chi_mu0.5"], "--", r"theory, $\mu=0.5$")
-        _points(ax, mu_pts[2.0], "chi", True, r"DSMC, $\mu=2$")
-        _points(ax, mu_pts[0.5], "chi", False, r"DSMC, $\mu=0.5$")
+        _points(ax, mu_pts[2.0], "chi", True, DSMC_LABEL + r", $\mu=2$")
+        _points(ax, mu_pts[0.5], "chi", False, DSMC_LABEL + r", $\mu=0.5$")
         ax.set_ylabel(r"$\chi = T_1/T_2$")
         ax.set_title(r"(b) temperature ratio $\chi$")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2a":
         _branch_plot(ax, th, th["eta1_mu2"], "-", r"$\eta_1^*$ theory")
         _branch_plot(ax, th, th["N1_mu2"], "--", r"$N_1$ theory")
-        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ DSMC")
-        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ DSMC", marker="s")
+        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ " + DSMC_LABEL)
+        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ " + DSMC_LABEL, marker="s")
         ax.set_ylabel(r"$\eta_1^*$, $N_1$")
         ax.set_title(r"(a) $\eta_1^*$ and $N_1$ ($\mu=2$)")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2b":
         _branch_plot(ax, th, th["M1_mu2"], "-", r"$M_1$ theory")
-        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ DSMC")
+        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ " + DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$M_1$")
         ax.set_title(r"(b) $M_1$ ($\mu=2$)")
@@ -219,30 +199,37 @@ def _panel(ax, name, th, pts):
 
 
 FIGURES = {"1a": "fig1a_gamma", "1b": "fig1b_chi", "2a": "fig2a_eta1_N1", "2b": "fig2b_M1"}
+DSMC_LABEL = "DSMC (kinetic model)"
 
 
-def plot_figures(th, pts, out, *, dsmc_label="DSMC"):
+def new_figure(figsize):
+    """A matplotlib Figure with an Agg canvas: no pyplot, no backend switch, nothing global."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
     """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = pathlib.Path(out)
     note = (r"$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk); black: $\gamma>0$ branch, "
             r"blue: $\gamma<0$ continuation; symbols: " + dsmc_label)
     paths = []
     for name, stem in FIGURES.items():
-        fig, ax = plt.subplots(figsize=(5.2, 4.2))
+        fig = new_figure((5.2, 4.2))
+        ax = fig.add_subplot()
         _panel(ax, name, th, pts)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=7, color="dimgray")
         fig.tight_layout(rect=(0, 0.03, 1, 1))
         p = out / f"{stem}.png"
         fig.savefig(p, dpi=130)
-        plt.close(fig)
         paths.append(p)
-    fig, axs = plt.subplots(2, 2, figsize=(11, 8.6))
+    fig = new_figure((11, 8.6))
+    axs = fig.subplots(2, 2)
     for ax, name in zip(axs.ravel(), FIGURES):
         _panel(ax, name, th, pts)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
@@ -250,7 +237,6 @@ def plot_figures(th, pts, out, *, dsmc_label="DSMC"):
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     p = out / "figures.png"
     fig.savefig(p, dpi=110)
-    plt.close(fig)
     paths.append(p)
     return paths
 
@@ -258,9 +244,7 @@ def plot_figures(th, pts, out, *, dsmc_label="DSMC"):
 def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.5,
                  cache=CACHE_FILE, progress=True):
     """The whole ``jaxcouette figures`` pipeline; returns the list of written paths."""
-    import jax
-
-    import jaxcouette as jc
+    from .metadata import run_metadata
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -274,11 +258,11 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
         pts = run_dsmc_points(particles=particles, steps=steps, key=key, progress=progress)
         dsmc_settings = dict(source="run", particles=particles, steps=steps, key=key,
                              runs=[list(r) for r in DSMC_RUNS])
-        label = f"DSMC ({particles} particles/species, {steps} steps)"
+        label = f"{DSMC_LABEL}, {particles} particles/species, {steps} steps"
     else:
         pts, dsmc_settings = load_cached_points(cache)
         dsmc_settings = dict(dsmc_settings, source=str(cache))
-        label = "DSMC (cached data set)"
+        label = f"{DSMC_LABEL}, cached data set"
         _log(progress, f"[figures] DSMC: {len(pts)} cached points from {cache}")
     written = []
     write_theory_csv(th, out / "theory.csv")
@@ -286,13 +270,80 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
     written += [out / "theory.csv", out / "dsmc.csv"]
     _log(progress, "[figures] plotting ...")
     written += plot_figures(th, pts, out, dsmc_label=label)
-    meta = dict(alpha=ALPHA, alpha12=ALPHA, size_ratio=1.0, mass_ratios=list(MASS_RATIOS), model="gk",
-                z=th["z"], a_th=th["a_th"], a_c=th["a_c"], gamma_c=th["gamma_c"], points=points,
-                a_max=a_max, dsmc=dsmc_settings, seconds_theory=t_theory,
-                seconds_total=time.perf_counter() - t_start,
-                files=[p.name for p in written], jaxcouette=jc.__version__, jax=jax.__version__,
-                numpy=np.__version__, python=platform.python_version(), machine=platform.platform())
+    meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, size_ratio=1.0, mass_ratios=list(MASS_RATIOS), model="gk",
+                        points=points, a_max=a_max, dsmc=dsmc_settings)
+    meta.update(results=dict(z=th["z"], a_th=th["a_th"], a_c=th["a_c"], gamma_c=th["gamma_c"]),
+                seconds_theory=t_theory, seconds_total=time.perf_counter() - t_start,
+                files=[p.name for p in written])
     (out / "figures.json").write_text(json.dumps(meta, indent=2))
     written.append(out / "figures.json")
     _log(progress, f"[figures] wrote {len(written)} files to {out} in {meta['seconds_total']:.1f} s")
     return written
+
+
+# ------------------------------------------------------------------------ sweep figures (examples)
+def _thresholds(ax, cp, label=True):
+    ath2, ac2 = float(cp.a_th) ** 2, float(cp.a_c) ** 2
+    ax.axvline(ath2, color="gray", ls="--", lw=1)
+    ax.axvline(ac2, color="gray", ls=":", lw=1)
+    if label:
+        tr = ax.get_xaxis_transform()
+        ax.text(ath2, 0.98, r" $a_{\rm th}^2$", color="dimgray", transform=tr, va="top", ha="left")
+        ax.text(ac2, 0.98, r"$a_c^2$ ", color="dimgray", transform=tr, va="top", ha="right")
+
+
+def plot_gas_sweep(table, cp, path, *, title=""):
+    """Three panels against a²: γ; η*, N, M, P_yy/p; κ*, φ* — theory of :func:`sweep.gas_table`
+    (black γ > 0, blue γ < 0 continuation), a_th and a_c marked. Writes a PNG; returns its path."""
+    fig = new_figure((13, 4))
+    axs = fig.subplots(1, 3)
+    th = dict(table)
+    _branch_plot(axs[0], th, th["gamma"], "-", None)
+    axs[0].axhline(0, color="gray", lw=0.5)
+    axs[0].set_ylabel(r"$\gamma$")
+    axs[0].set_title("curvature " + title)
+    for k, lab, c in (("eta", r"$\eta^*$", "C0"), ("N", r"$N$", "C1"), ("M", r"$M$", "C2"), ("Pyy", r"$P_{yy}/p$", "C3")):
+        _branch_plot(axs[1], th, th[k], "-", lab, color=c)
+    axs[1].set_title(r"rheology (faded: $\gamma<0$ continuation)")
+    for k, lab, c in (("kappa", r"$\kappa^*$", "C0"), ("phi", r"$\phi^*$", "C1")):
+        _branch_plot(axs[2], th, th[k], "-", lab, color=c)
+    axs[2].set_title("heat flux")
+    for ax in axs:
+        ax.set_xlabel(r"$a^2$")
+        ax.grid(alpha=0.3)
+        _thresholds(ax, cp)
+    axs[1].legend(fontsize=9, loc="center right")
+    axs[2].legend(fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return pathlib.Path(path)
+
+
+def plot_impurity_sweep(table, cp, path, *, mass_ratios=MASS_RATIOS, title=""):
+    """Seed Fig. 1(b) (χ vs a² for each mass ratio) and Fig. 2 (η1*, N1; M1 for the first mass
+    ratio) from :func:`sweep.impurity_table` columns merged with the gas table; a_th, a_c marked."""
+    fig = new_figure((14, 4.2))
+    axs = fig.subplots(1, 3)
+    th = dict(table)
+    mu0 = mass_ratios[0]
+    for mu, ls in zip(mass_ratios, ("-", "--", ":", "-.")):
+        _branch_plot(axs[0], th, th[f"chi_mu{mu:g}"], ls, rf"$\mu={mu:g}$")
+    axs[0].set_ylabel(r"$\chi = T_1/T_2$")
+    axs[0].set_title("Fig. 1(b): temperature ratio")
+    axs[0].legend(loc="center right")
+    _branch_plot(axs[1], th, th[f"eta1_mu{mu0:g}"], "-", r"$\eta_1^*$")
+    _branch_plot(axs[1], th, th[f"N1_mu{mu0:g}"], "--", r"$N_1$")
+    axs[1].set_title(rf"Fig. 2(a): $\eta_1^*$, $N_1$ ($\mu={mu0:g}$)")
+    axs[1].legend()
+    _branch_plot(axs[2], th, th[f"M1_mu{mu0:g}"], "-", r"$M_1$")
+    axs[2].axhline(0, color="gray", lw=0.5)
+    axs[2].set_ylabel(r"$M_1$")
+    axs[2].set_title(rf"Fig. 2(b): $M_1$ ($\mu={mu0:g}$)")
+    for ax in axs:
+        ax.set_xlabel(r"$a^2$")
+        ax.grid(alpha=0.3)
+        _thresholds(ax, cp)
+    fig.suptitle(title + r"; black: $\gamma>0$, blue: $\gamma<0$ continuation", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return pathlib.Path(path)

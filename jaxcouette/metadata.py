@@ -5,12 +5,14 @@ carries :func:`run_metadata` so that a number can be traced back to the code and
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import platform
 import sys
 import time
 
-__all__ = ["versions", "machine", "run_metadata"]
+__all__ = ["versions", "machine", "run_metadata", "machine_line", "jsonable"]
 
 
 def versions() -> dict:
@@ -67,3 +69,35 @@ def machine_line() -> str:
     m, v = machine(), versions()
     return (f"{m['platform']} | {m['processor']} | {m['cpus']} CPUs | jax {v['jax']} ({m['backend']}: "
             f"{m['devices']}) | jaxcouette {v['jaxcouette']} | x64={m['x64']}")
+
+
+def jsonable(x):
+    """Results (dicts, NamedTuples, dataclasses, arrays, numpy scalars) as JSON-able Python objects;
+    non-finite floats become the strings "nan", "inf", "-inf"."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if hasattr(x, "_asdict"):
+        return jsonable(x._asdict())
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return jsonable({f.name: getattr(x, f.name) for f in dataclasses.fields(x)})
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (str, bool)) or x is None:
+        return x
+    if isinstance(x, int) and not isinstance(x, np.generic):
+        return x
+    if isinstance(x, float) and not isinstance(x, np.generic):
+        return x if math.isfinite(x) else str(x)
+    try:
+        a = np.asarray(x)
+    except Exception:  # noqa: BLE001
+        return str(x)
+    if a.dtype.kind in "fc" and a.ndim == 0:
+        return jsonable(float(a))
+    if a.dtype.kind in "iub" and a.ndim == 0:
+        return a.item()
+    if a.dtype.kind in "fiub":
+        return [jsonable(v) for v in a.tolist()]
+    return str(x)

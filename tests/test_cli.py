@@ -68,10 +68,12 @@ def test_sweep_gas_writes_csv_and_json(tmp_path, capsys):
     assert g[0] < 0 < g[-1]  # both branches (a_th = 0.7655)
     assert all(float(r["converged"]) == 1 for r in rows)
     meta = json.loads(out.with_suffix(".json").read_text())
-    assert meta["system"] == "gas" and meta["points"] == 5
-    assert meta["parameters"][0]["a_th"] == pytest.approx(0.7654655, abs=1e-6)
+    st = meta["settings"]
+    assert st["system"] == "gas" and st["points"] == 5
+    assert st["parameters"][0]["a_th"] == pytest.approx(0.7654655, abs=1e-6)
     for k in ("jaxcouette", "jax", "python"):
-        assert k in meta
+        assert k in meta["versions"]
+    assert meta["columns"][:3] == ["alpha", "a", "a2"]
 
 
 @pytest.mark.slow
@@ -137,6 +139,28 @@ def test_figures_no_dsmc_end_to_end(tmp_path, capsys):
             [f"{s}.png" for s in figures.FIGURES.values()]:
         assert (tmp_path / name).stat().st_size > 0, name
     meta = json.loads((tmp_path / "figures.json").read_text())
-    assert meta["a_th"] == pytest.approx(0.7654655, abs=1e-6)
+    assert meta["results"]["a_th"] == pytest.approx(0.7654655, abs=1e-6)
+    assert meta["versions"]["jaxcouette"] and meta["settings"]["model"] == "gk"
     th = np.genfromtxt(tmp_path / "theory.csv", delimiter=",", names=True)
     assert np.all(th["converged"] == 1)
+
+
+def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
+    """Plotting uses the object API (Figure + Agg canvas): the user's backend is not switched and
+    pyplot is never imported (a fresh process, so no other test can have imported it)."""
+    pytest.importorskip("matplotlib")
+    code = (
+        "import sys, json, matplotlib; matplotlib.use('svg')\n"
+        "from jaxcouette import figures\n"
+        "pts, _ = figures.load_cached_points()\n"
+        "th = json.loads(sys.argv[2]); th = {k: __import__('numpy').asarray(v) if isinstance(v, list) else v "
+        "for k, v in th.items()}\n"
+        "figures.plot_figures(th, pts, sys.argv[1])\n"
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()\n"
+        "assert 'matplotlib.pyplot' not in sys.modules\n"
+    )
+    th = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in _fake_theory().items()}
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path), json.dumps(th)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "figures.png").stat().st_size > 0

@@ -5,7 +5,6 @@ programs only: the vmapped gas fit (batch of 3: noiseless + 2 noisy datasets) an
 impurity fit (reused for noiseless and noisy data); all shapes are fixed.
 """
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 

@@ -2,7 +2,6 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import jaxcouette as jc
 from jaxcouette.diagnostics import gamma_iterations
