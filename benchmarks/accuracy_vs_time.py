@@ -2,7 +2,7 @@
 
 For every rule (the named levels, log-trapezoid node counts, Gauss–Laguerre for comparison):
   * max relative error of F_{0,m}, F_{1,m} (m = 0..4) over the reference table of THEORY §10.1
-    (40-digit values, copied into tests/reference_data.py), split into y > 0 and y < 0 rows;
+    (recomputed at 30 digits with jaxcouette.reference), split into y > 0 and y < 0 rows;
   * time per F evaluation in a jitted batch of 10^5 (y, z) points;
   * cost per point of solve_gas (forward, and with d/da) and solve_impurity (forward, with d/dmu)
     in a jitted batch of 10^4 shear rates (compile time reported separately).
@@ -14,42 +14,35 @@ import csv
 import os
 import pathlib
 import platform
-import sys
-import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 
 import jaxcouette as jc  # noqa: E402
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
-import reference_data as ref  # noqa: E402
+import common  # noqa: E402
+from jaxcouette import reference  # noqa: E402
+
+# the (y, z) rows of THEORY §10.1; the references are recomputed here at 30 digits (mpmath)
+F_ROWS = [(-0.05, 0.0), (-0.05, 0.25), (-0.05, 0.5), (0.01, 0.0), (0.01, 0.25), (0.01, 0.5), (0.1, 0.0),
+          (0.1, 0.25), (0.1, 0.5), (1.0, 0.0), (1.0, 0.25), (1.0, 0.5), (-0.02, 0.25), (0.5, 0.05), (10.0, 0.05),
+          (10.0, 0.25)]
 
 
 def timed(f, *args, repeat=3):
-    t0 = time.perf_counter()
-    jax.block_until_ready(f(*args))
-    compile_s = time.perf_counter() - t0
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        best = min(best, time.perf_counter() - t0)
-    return compile_s, best
+    t = common.timed(f, *args, repeats=repeat)
+    return t.first, t.steady
 
 
 def f_errors(rule):
-    cols = ref.F_FUNCTIONS["columns"]
     worst = {"y>0": 0.0, "y<0": 0.0}
-    for row in ref.F_FUNCTIONS["rows"]:
-        y, z = row[0], row[1]
+    for y, z in F_ROWS:
         key = "y>0" if y > 0 else "y<0"
         for m in range(5):
             for k, f in ((0, jc.F0m), (1, jc.F1m)):
-                r = row[cols.index(f"F{k}{m}")]
+                r = reference.F_float_mp(k, m, y, z)
                 worst[key] = max(worst[key], abs(float(f(y, z, m, rule=rule)) - r) / abs(r))
     return worst
 

@@ -28,7 +28,8 @@ import os
 import platform
 import subprocess
 import sys
-import time
+
+import common
 
 A_LO, A_MAX, ALPHA = 0.63, 2.5, 0.5
 
@@ -59,21 +60,10 @@ def worker(n, level, layout, repeats):
     g = lambda a: jc.solve_gas(a, alpha=ALPHA, rule=level, errors="nan").gamma
     f = jax.jit(g if layout == "batched" else jax.vmap(g))
     a = jnp.asarray(np.random.default_rng(0).uniform(A_LO, A_MAX, n))
-    t0 = time.perf_counter()
-    lowered = f.lower(a)
-    compiled = lowered.compile()
-    t_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = compiled(a).block_until_ready()
-    t_first = time.perf_counter() - t0
-    best = t_first
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        compiled(a).block_until_ready()
-        best = min(best, time.perf_counter() - t0)
-    ok = float(np.mean(np.isfinite(np.asarray(out))))
-    return dict(n=n, level=level, layout=layout, compile_s=t_compile,
-                time_s=best, per_point_s=best / n, peak_rss_mib=_peak_rss_mib(), rss_after_import_mib=rss0,
+    t = common.timed(f, a, repeats=repeats, aot=True)
+    ok = float(np.mean(np.isfinite(np.asarray(f(a)))))
+    return dict(n=n, level=level, layout=layout, compile_s=t.compile,
+                time_s=t.steady, per_point_s=t.steady / n, peak_rss_mib=_peak_rss_mib(), rss_after_import_mib=rss0,
                 finite_fraction=ok)
 
 

@@ -39,8 +39,6 @@ import csv
 import functools
 import math
 import os
-import platform
-import time
 
 import jax
 
@@ -50,6 +48,7 @@ import jax.numpy as jnp  # noqa: E402
 import mpmath as mp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import common  # noqa: E402
 import jaxcouette as jc  # noqa: E402
 
 from jaxcouette import reference as ref  # noqa: E402
@@ -136,21 +135,11 @@ def make_jax_chi(rule="default"):
 
 def time_jax(fn, *args, repeats=3):
     """(compile+first-run time minus steady time, steady time) of fn(*args)."""
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return max(first - best, 0.0), best
+    t = common.timed(fn, *args, repeats=repeats)
+    return t.compile, t.steady
 
 
-def time_py(fn, xs):
-    t0 = time.perf_counter()
-    out = [fn(float(x)) for x in xs]
-    return (time.perf_counter() - t0) / len(xs), out
+time_py = common.timed_py
 
 
 def relerr(x, ref):
@@ -161,10 +150,7 @@ def relerr(x, ref):
 
 # ============================================================================ main
 def machine_info():
-    return (
-        f"platform={platform.platform()}, python={platform.python_version()}, cpus={os.cpu_count()}, "
-        f"jax={jax.__version__}, backend={jax.default_backend()}, jaxcouette={jc.__version__}"
-    )
+    return common.machine()
 
 
 def main(argv=None):
