@@ -19,3 +19,46 @@ if _CACHE != "off":
     jax.config.update("jax_compilation_cache_dir", _CACHE)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Optional compile profile (JAXCOUETTE_TEST_PROFILE=1): per test, the seconds JAX spent tracing,
+# lowering and compiling (jax.monitoring duration events), printed at the end of the session. It
+# says which tests pay for compilation and how many programs they build; not used by any assertion.
+if os.environ.get("JAXCOUETTE_TEST_PROFILE"):
+    import collections
+
+    import pytest
+
+    _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace",
+               "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+               "/jax/core/compile/backend_compile_duration": "compile"}
+    _PROFILE = collections.defaultdict(lambda: collections.Counter())
+    _CURRENT = ["(collection)"]
+
+    def _listener(event, duration, **kw):
+        kind = _EVENTS.get(event)
+        if kind:
+            c = _PROFILE[_CURRENT[0]]
+            c[kind] += duration
+            c[kind + "_n"] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(_listener)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _CURRENT[0] = item.nodeid
+        yield
+        _CURRENT[0] = "(between tests)"
+
+    def pytest_terminal_summary(terminalreporter):
+        rows = sorted(_PROFILE.items(), key=lambda kv: -(kv[1]["trace"] + kv[1]["lower"] + kv[1]["compile"]))
+        tot = collections.Counter()
+        for _, c in rows:
+            tot.update(c)
+        w = terminalreporter.write_line
+        w(f"JAX compile profile: trace {tot['trace']:.1f} s ({tot['trace_n']}), lower {tot['lower']:.1f} s "
+          f"({tot['lower_n']}), backend compile {tot['compile']:.1f} s ({tot['compile_n']} programs)")
+        for name, c in rows[:30]:
+            w(f"  {c['trace'] + c['lower'] + c['compile']:6.1f} s  trace {c['trace']:5.1f}  lower {c['lower']:5.1f}  "
+              f"compile {c['compile']:5.1f} ({c['compile_n']:3d})  {name}")

@@ -11,6 +11,7 @@ import pytest
 import jaxcouette as jc
 from jaxcouette import reference as mpref
 
+import programs
 import reference_data as ref
 
 
@@ -70,13 +71,17 @@ def test_critical_for_scatters_back_correctly():
     for zi, g, ac in zip(z.ravel(), np.asarray(cp.gamma_c).ravel(), np.asarray(cp.a_c).ravel()):
         g_sp, ac_sp = mpref.critical_sp(float(zi))
         assert abs(g - g_sp) < 2e-8 and abs(ac - ac_sp) < 1e-10, (zi, g, g_sp, ac, ac_sp)
-    # a concrete grid a × z agrees with the traced (jit) path, which computes them inline
-    a = np.linspace(0.7, 2.0, 5)[:, None]
-    zs = np.array([0.1, 0.25, 0.5])[None, :]
-    conc = jc.solve_gas(a, z=zs, errors="nan")
-    jit = jax.jit(lambda a, z: jc.solve_gas(a, z=z, errors="nan"))(a, zs)
-    np.testing.assert_allclose(np.asarray(conc.a_c), np.asarray(jit.a_c), rtol=1e-14)
-    np.testing.assert_allclose(np.asarray(conc.a_c)[0], [mpref.critical_sp(v)[1] for v in zs[0]], rtol=1e-10)
+    # a concrete grid a × alpha (z = 0.1, 0.25, 0.35) agrees with the traced (jit) path, which
+    # computes the critical point inline, point by point
+    a = np.array([0.9, 2.0])[:, None]
+    al = np.array([0.8, 0.5, 0.3])[None, :]
+    conc = jc.solve_gas(a, alpha=al, errors="nan")
+    A, AL = np.broadcast_arrays(a, al)
+    jit = programs.gas(A.ravel(), AL.ravel())
+    np.testing.assert_allclose(np.asarray(conc.a_c).ravel(), np.asarray(jit.a_c), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(conc.gamma).ravel(), np.asarray(jit.gamma), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(conc.a_c)[0], [mpref.critical_sp(v)[1] for v in (0.1, 0.25, 0.35)],
+                               rtol=1e-10)
 
 
 # d/dα of (γ_c, a_c) through the implicit rules, for both kinds (minimum; zero of a² for α > 0.856)
@@ -100,9 +105,9 @@ def test_critical_point_derivatives_match_finite_differences():
 
 
 def test_solve_gas_a_c_is_differentiable():
-    """The issue's check: jax.grad of solve_gas(1.0, alpha=al).a_c matches finite differences
-    (the a_c field used to carry a silent stop_gradient)."""
-    g = float(jax.grad(lambda al: jc.solve_gas(1.0, alpha=al).a_c)(0.5))
+    """The issue's check: d/dα of solve_gas(1.0, alpha=α).a_c (forward mode through the solve; the
+    field used to carry a silent stop_gradient, i.e. 0) matches finite differences."""
+    g = float(programs.gas_derivatives(1.0, 0.5)[2][0, programs.GAS_OUT.index("a_c")])
     h = 1e-5
     fd = (float(jc.solve_gas(1.0, alpha=0.5 + h).a_c) - float(jc.solve_gas(1.0, alpha=0.5 - h).a_c)) / (2 * h)
     assert g != 0.0 and abs(g - fd) < 1e-8 * max(1.0, abs(fd)), (g, fd)

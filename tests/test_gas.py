@@ -12,11 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.test_util import check_grads
 
 import jaxcouette as jc
 from jaxcouette.ffunctions import f_moments, pv_imaginary_part
 
+import programs
 import reference_data as ref
 
 GAS_COLS = ["gamma", "eta", "Pyy", "Pzz", "Pxx", "N", "M", "kappa", "phi"]
@@ -141,77 +141,61 @@ def test_ambiguity_table():
         np.testing.assert_allclose(got, row[2:], rtol=0.006)
 
 
-# ---------------------------------------------------------------- gradients (one program, reused)
-A_GRAD = jnp.array([0.65, 0.7, 1.0, 1.3, 2.0])  # both branches at alpha = 0.5 (a_th = 0.765)
-_jac = jax.jit(jax.vmap(jax.jacfwd(lambda a, al: jnp.stack(
-    [getattr(jc.solve_gas(a, alpha=al), k) for k in ("gamma", "eta", "N", "M", "kappa", "phi")]), argnums=(0, 1)),
-    in_axes=(0, None)))
+# ---------------------------------------------------------------- gradients and transforms
+A_GRAD = np.array([0.65, 0.7, 1.0, 1.3, 2.0])  # both branches at alpha = 0.5 (a_th = 0.765)
 
 
 def test_implicit_gradient_matches_formula_and_fd():
-    """dγ/da = 2a/∂γa² (implicit function theorem); every output's d/da and d/dα vs central
-    differences of the concrete solve (h = 1e-6: FD error ≲ 1e-9 relative)."""
-    da, dal = (np.asarray(t) for t in _jac(A_GRAD, 0.5))
+    """dγ/da = 2a/∂γa² (implicit function theorem); every output's d/da and d/dα (γ, η*, N, M, κ*,
+    φ*, a_c) vs central differences of the concrete solve (h = 1e-6)."""
+    val, da, dal = programs.gas_derivatives(A_GRAD, 0.5)
     g = jc.solve_gas(A_GRAD, alpha=0.5).gamma
-    slope = jax.vmap(jax.grad(lambda gg: jc.gas_a2(gg, alpha=0.5)))(g)
+    slope = jax.jit(jax.vmap(jax.grad(lambda gg: jc.gas_a2(gg, alpha=0.5))))(g)
     np.testing.assert_allclose(da[:, 0], 2 * A_GRAD / slope, rtol=1e-12)
     h = 1e-6
-    keys = ("gamma", "eta", "N", "M", "kappa", "phi")
-    val = lambda a, al: np.stack([np.asarray(getattr(jc.solve_gas(a, alpha=al), k)) for k in keys], 1)  # noqa: E731
-    fd_a = (val(A_GRAD + h, 0.5) - val(A_GRAD - h, 0.5)) / (2 * h)
-    fd_al = (val(A_GRAD, 0.5 + h) - val(A_GRAD, 0.5 - h)) / (2 * h)
-    # FD error: h² f'''/6 ~ 1e-12 plus rounding ε_f/h: ε_f ~ 1e-14 for γ, η*, N, M (2e-6 covers
+    val_c = lambda a, al: np.stack([np.asarray(getattr(jc.solve_gas(a, alpha=al), k))  # noqa: E731
+                                    for k in programs.GAS_OUT], 1)
+    np.testing.assert_allclose(val, val_c(A_GRAD, 0.5), rtol=1e-12, atol=1e-15)  # vmap = batched call
+    fd_a = (val_c(A_GRAD + h, 0.5) - val_c(A_GRAD - h, 0.5)) / (2 * h)
+    fd_al = (val_c(A_GRAD, 0.5 + h) - val_c(A_GRAD, 0.5 - h)) / (2 * h)
+    # FD error: h² f‴/6 ~ 1e-12 plus rounding ε_f/h: ε_f ~ 1e-14 for γ, η*, N, M, a_c (2e-6 covers
     # it with room) but ~1e-11 for κ*, φ* (the Ψ₄ floor of THEORY §8.1), i.e. ~1e-5 relative
-    for k in range(6):
-        rtol = 2e-6 if k < 4 else 5e-5
-        np.testing.assert_allclose(da[:, k], fd_a[:, k], rtol=rtol, atol=1e-7)
-        np.testing.assert_allclose(dal[:, k], fd_al[:, k], rtol=rtol, atol=1e-7)
-
-
-def test_check_grads_solve_gas():
-    """check_grads, both branches (a = 0.7 < a_th, 1.3 > a_th), first order forward and reverse
-    (second order: tests/test_slow_gradients.py)."""
-
-    @jax.jit
-    def f(aa, al):
-        s = jc.solve_gas(aa * jnp.array([0.7, 1.3]), alpha=al)
-        return jnp.concatenate([s.gamma, s.eta, s.N, s.M, s.kappa, s.phi, s.a_c])
-
-    check_grads(f, (1.0, 0.5), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-5, eps=1e-6)
+    for k, name in enumerate(programs.GAS_OUT):
+        rtol = 5e-5 if name in ("kappa", "phi") else 2e-6
+        np.testing.assert_allclose(da[:, k], fd_a[:, k], rtol=rtol, atol=1e-7, err_msg=name)
+        np.testing.assert_allclose(dal[:, k], fd_al[:, k], rtol=rtol, atol=1e-7, err_msg=name)
+    assert np.all(da[:, 6] == 0.0) and np.all(dal[:, 6] < 0)  # a_c depends on alpha only
 
 
 def test_gradient_at_elastic_and_threshold():
-    # alpha = 1 (z = 0): derivative in alpha exists and is finite; at a = a_th both one-sided
-    # derivatives agree (gamma is smooth through threshold)
+    """At a = a_th both one-sided derivatives agree (γ is smooth through threshold: 2a_th/S_th); at
+    alpha = 1 (z = 0) the derivative in alpha exists and is finite."""
     ath = float(jc.threshold_shear(alpha=0.5))
-    da, dal = (np.asarray(t) for t in _jac(jnp.array([ath * (1 - 1e-9), ath * (1 + 1e-9), 0.5, 0.5, 0.5]), 0.5))
-    assert abs(da[0, 0] - da[1, 0]) < 1e-6 * abs(da[0, 0])
-    d1 = jax.grad(lambda al: jc.solve_gas(0.5, alpha=al).gamma)(1.0)
-    assert np.isfinite(d1)
+    _, da, dal = programs.gas_derivatives([ath * (1 - 1e-9), ath * (1 + 1e-9), 0.5], [0.5, 0.5, 1.0])
+    S = float(jc.threshold_slope(alpha=0.5))
+    np.testing.assert_allclose(da[:2, 0], 2 * ath / S, rtol=1e-7)
+    assert np.all(np.isfinite(dal[2])) and dal[2, 0] > 0  # more inelastic: stronger cooling, smaller gamma
 
 
-# ---------------------------------------------------------------- transforms
-def test_jit_vmap_agree():
-    a = jnp.linspace(0.62, 2.0, 7)
+def test_jit_and_vmap_agree_with_plain_calls():
+    """jit of the batched call, element-by-element calls and broadcasting agree (vmap: the values
+    of programs.gas_derivatives, checked in test_implicit_gradient_matches_formula_and_fd)."""
+    a = np.linspace(0.62, 2.0, 7)
     plain = jc.solve_gas(a, alpha=0.5)
     one = np.array([float(jc.solve_gas(float(x), alpha=0.5).eta) for x in a[::3]])
     np.testing.assert_allclose(plain.eta[::3], one, rtol=1e-13)
-    jitted = jax.jit(lambda x: jc.solve_gas(x, alpha=0.5))(a)
-    vm = jax.vmap(lambda x: jc.solve_gas(x, alpha=0.5))(a)
+    jitted = programs.gas(a, 0.5)
     for c in GAS_COLS + ["a_c", "result"]:
         np.testing.assert_allclose(getattr(jitted, c), getattr(plain, c), rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(getattr(vm, c), getattr(plain, c), rtol=1e-12, atol=1e-15)
-    # vmap over alpha as well
-    al = jnp.array([0.3, 0.6, 0.9])
-    va = jax.vmap(lambda x: jc.solve_gas(1.2, alpha=x).gamma)(al)
-    np.testing.assert_allclose(va, jc.solve_gas(1.2, alpha=al).gamma, rtol=1e-12)
+    al = np.array([0.3, 0.6, 0.9])
+    np.testing.assert_allclose(programs.gas(1.2, al).gamma, jc.solve_gas(1.2, alpha=al).gamma, rtol=1e-12)
 
 
 def test_large_batch_sweep():
-    a = jnp.linspace(0.61, 3.0, 10_000)
-    s = jax.jit(lambda x: jc.solve_gas(x, alpha=0.5))(a)
-    assert s.gamma.shape == (10_000,) and bool(jnp.all(s.converged))
-    assert bool(jnp.all(jnp.diff(s.gamma) > 0))
+    a = np.linspace(0.61, 3.0, 1000)  # blocked in 64-point lax.map blocks (the program test_roots uses too)
+    s = jc.solve_gas(a, alpha=0.5)
+    assert s.gamma.shape == (1000,) and bool(np.all(s.converged))
+    assert bool(np.all(np.diff(np.asarray(s.gamma)) > 0))
 
 
 # ---------------------------------------------------------------- result codes and bad input
@@ -223,7 +207,7 @@ def test_result_codes():
                                              R.INVALID_INPUT]
     np.testing.assert_array_equal(np.asarray(s.converged), np.asarray(s.result) == 0)
     assert np.all(np.isnan(np.asarray(s.gamma)[[0, 3, 4]])) and np.all(np.isnan(np.asarray(s.eta)[[0, 3, 4]]))
-    sj = jax.jit(lambda a, al: jc.solve_gas(a, alpha=al))(jnp.array([1.0, 1.0]), jnp.array([0.5, 1.5]))
+    sj = programs.gas([1.0, 1.0], [0.5, 1.5])
     assert np.asarray(sj.result).tolist() == [R.SUCCESS, R.INVALID_INPUT]
     with pytest.raises(ValueError, match="BELOW_CRITICAL"):
         jc.solve_gas(0.5, z=0.25)

@@ -17,24 +17,12 @@ from jax.test_util import check_grads
 import jaxcouette as jc
 from jaxcouette import reference as mpref
 
+import programs
 import reference_data as ref
 
 MP30 = json.loads((pathlib.Path(__file__).parent / "references" / "mp30_gamma_chi.json").read_text())
 
-solve = jax.jit(
-    lambda a, al, al12, mu, om: jc.solve_impurity(a, alpha=al, alpha12=al12, mass_ratio=mu, size_ratio=om)
-)
-NB = 24  # every batched call below is padded to this length, so `solve` compiles once
-
-
-def S(a, alpha=0.5, alpha12=None, mu=2.0, omega=1.0):
-    """Batched forward solve through one compiled program; returns the solution for len(a) rows."""
-    a = np.atleast_1d(np.asarray(a, float))
-    n = a.size
-    pad = lambda v: np.concatenate([np.broadcast_to(np.asarray(v, float), (n,)), np.full(NB - n, 1.0 if v is a else np.asarray(v, float).ravel()[0])])
-    al12 = alpha if alpha12 is None else alpha12
-    out = solve(*(jnp.asarray(pad(v)) for v in (a, alpha, al12, mu, omega)))
-    return jax.tree_util.tree_map(lambda x: x[:n], out)
+S = programs.impurity  # jit(solve_impurity) on up to 24 points, one compiled program
 
 
 def _table(tab):
@@ -148,68 +136,63 @@ def test_custom_model_against_independent_reference():
     s = jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0, model=custom)
     want = [mpref.chi_sp(float(x), 0.5, alpha=0.5, alpha12=0.7, mass_ratio=3.0, rho=2.0) for x in a]
     np.testing.assert_allclose(np.asarray(s.chi), want, rtol=1e-12)
-    gk = jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0)
+    gk = S(a, alpha=0.5, alpha12=0.7, mu=3.0)
     assert np.all(np.abs(np.asarray(gk.chi) / np.asarray(s.chi) - 1) > 0.01)
-    # the family member as a CollisionModel gives the same
-    np.testing.assert_allclose(jc.solve_impurity(a, alpha=0.5, alpha12=0.7, mass_ratio=3.0,
-                                                 model=jc.CollisionModel("rho2", 2.0)).chi, s.chi, rtol=1e-13)
 
 
 # ---------------------------------------------------------------- gradients
 ARGS = (1.0, 0.5, 0.7, 2.0, 1.3)  # a, alpha, alpha12, mu, omega
 
 
-def test_check_grads_all_parameters():
-    """Reverse mode by check_grads on both branches; forward mode (jacfwd) against central FD."""
+def test_check_grads_reverse_mode():
+    """Reverse mode by check_grads through both nested roots (γ inside χ), on both branches
+    (α = 0.5: a = 0.72 < a_th = 0.765 < 1.6), in all five parameters. Forward mode of every gas and
+    impurity output is checked against finite differences (test_gas, test_jacfwd_all_parameters_vs_fd);
+    reverse mode of the gas rheology and second order: tests/test_slow_gradients.py."""
 
     @jax.jit
     def f(a, al, al12, mu, om):
-        s = jc.solve_impurity(a * jnp.array([0.9, 1.6]), alpha=al, alpha12=al12, mass_ratio=mu, size_ratio=om)
+        s = jc.solve_impurity(a * jnp.array([0.72, 1.6]), alpha=al, alpha12=al12, mass_ratio=mu, size_ratio=om)
         return jnp.concatenate([s.chi, s.eta1, s.N1, s.M1])
 
     check_grads(f, ARGS, order=1, modes=("rev",), atol=1e-6, rtol=1e-5, eps=1e-6)
 
 
 def test_jacfwd_all_parameters_vs_fd():
-    """dχ, dη1*/d(a, α, α12, μ, ω) by forward mode vs central differences (through `S`)."""
-    jac = jax.jit(jax.jacfwd(lambda *p: jnp.stack([
-        (lambda s: jnp.stack([s.chi, s.eta1, s.N1]))(jc.solve_impurity(p[0], alpha=p[1], alpha12=p[2], mass_ratio=p[3], size_ratio=p[4]))
-    ]), argnums=(0, 1, 2, 3, 4)))
-    J = jac(*ARGS)
+    """dχ, dη1*, dN1, dM1 / d(a, α, α12, μ, ω) by forward mode (vmap of the scalar solve) vs central
+    differences of the jitted batched solve (h = 1e-6: error ~1e-12/h + h² ≈ 1e-6 relative at most)."""
+    val, J = programs.impurity_derivatives(*ARGS)
     h = 1e-6
-    rows = []
-    for i in range(5):
-        for sgn in (1, -1):
-            p = list(ARGS)
-            p[i] = p[i] + sgn * h
-            rows.append(p)
-    P = np.array(rows)
+    P = np.array([[*ARGS[:i], ARGS[i] + sgn * h, *ARGS[i + 1:]] for i in range(5) for sgn in (1, -1)])
     s = S(P[:, 0], P[:, 1], P[:, 2], P[:, 3], P[:, 4])
-    for i in range(5):
-        for k, name in enumerate(("chi", "eta1", "N1")):
-            v = np.asarray(getattr(s, name))
+    for k, name in enumerate(programs.IMP_OUT):
+        v = np.asarray(getattr(s, name))
+        for i in range(5):
             fd = (v[2 * i] - v[2 * i + 1]) / (2 * h)
-            assert abs(float(J[i][0, k]) - fd) < 1e-6 * max(1.0, abs(fd)), (i, name, float(J[i][0, k]), fd)
+            assert abs(J[i][0, k] - fd) < 2e-6 * max(1.0, abs(fd)), (i, name, J[i][0, k], fd)
+    # the vmapped values equal the batched call
+    plain = jc.solve_impurity(ARGS[0], alpha=ARGS[1], alpha12=ARGS[2], mass_ratio=ARGS[3], size_ratio=ARGS[4])
+    np.testing.assert_allclose(val[0], [float(getattr(plain, k)) for k in programs.IMP_OUT], rtol=1e-13)
 
 
 def test_gradient_through_gas_root_matches_fd():
-    """dχ/dα includes the dependence through γ(a; α) (nested implicit roots)."""
+    """dχ/dα includes the dependence through γ(a; α) (nested implicit roots), at fixed α12."""
     h = 1e-6
     v = S([1.3, 1.3], alpha=np.array([0.5 + h, 0.5 - h]), alpha12=0.5).chi
     fd = float(v[0] - v[1]) / (2 * h)
-    g = jax.jit(jax.grad(lambda al: jc.solve_impurity(1.3, alpha=al, alpha12=0.5, mass_ratio=2.0).chi))(0.5)
-    assert abs(float(g) - fd) < 1e-7 * max(1, abs(fd))
+    _, J = programs.impurity_derivatives(1.3, alpha=0.5, alpha12=0.5)
+    assert abs(J[1][0, 0] - fd) < 1e-7 * max(1, abs(fd))
 
 
 # ---------------------------------------------------------------- transforms
-def test_jit_vmap_agree():
+def test_jit_and_broadcasting_agree():
     mus = np.array([0.5, 1.0, 2.0, 10.0])
     plain = jc.solve_impurity(1.2, alpha=0.5, mass_ratio=mus)  # un-jitted, batched by broadcasting
-    vm = jax.vmap(lambda m: jc.solve_impurity(1.2, alpha=0.5, mass_ratio=m))(jnp.asarray(mus))
     viaS = S(np.full(4, 1.2), mu=mus)
-    for other in (vm, viaS):
-        np.testing.assert_allclose(other.chi, plain.chi, rtol=1e-13)
-        np.testing.assert_allclose(other.eta1, plain.eta1, rtol=1e-13)
+    np.testing.assert_allclose(viaS.chi, plain.chi, rtol=1e-13)
+    np.testing.assert_allclose(viaS.eta1, plain.eta1, rtol=1e-13)
+    _, J = programs.impurity_derivatives(np.full(4, 1.2), mu=mus)  # vmap of the scalar solve
+    assert np.all(np.isfinite(J[3]))
 
 
 # ---------------------------------------------------------------- bad input

@@ -26,6 +26,8 @@ from hypothesis import strategies as st
 import jaxcouette as jc
 from jaxcouette.reference import F_sp as sp_F, a2_sp as sp_a2
 
+import programs
+
 jax.config.update("jax_enable_x64", True)
 
 HYP = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
@@ -122,12 +124,11 @@ def test_gas_monotone_and_signs():
 
 def test_gamma_continuous_across_threshold():
     """gamma and d gamma/da are continuous at a = a_th (branch switch of the bracket)."""
-    z = 0.25
-    ath = float(jc.threshold_shear(z=z))
-    S = float(jc.threshold_slope(z=z))
+    ath = float(jc.threshold_shear(z=0.25))
+    S = float(jc.threshold_slope(z=0.25))
     eps = 1e-9
-    f = jax.jit(jax.vmap(jax.value_and_grad(lambda a: jc.solve_gas(a, z=z, errors="nan").gamma)))
-    v, d = (np.asarray(t) for t in f(jnp.array([ath * (1 - eps), ath, ath * (1 + eps)])))
+    val, da, _ = programs.gas_derivatives([ath * (1 - eps), ath, ath * (1 + eps)], 0.5)
+    v, d = val[:, 0], da[:, 0]
     slope = 2 * ath / S
     assert abs(v[1]) <= 1e-15
     assert np.allclose(v[[0, 2]], slope * ath * np.array([-eps, eps]), rtol=1e-6)
@@ -293,36 +294,30 @@ def watchdog():
 
 
 def test_nonfinite_gives_nan_under_jit(watchdog):
-    a = jnp.array([1.0, np.nan, np.inf, -np.inf, -1.0, 1.0, 1.0, 1.0])
-    al = jnp.array([0.5, 0.5, 0.5, 0.5, 0.5, np.nan, np.inf, 1.5])
-    f = jax.jit(lambda a, al: jc.solve_gas(a, alpha=al))
-    s = f(a, al)
+    a = [1.0, np.nan, np.inf, -np.inf, -1.0, 1.0, 1.0, 1.0]
+    al = [0.5, 0.5, 0.5, 0.5, 0.5, np.nan, np.inf, 1.5]
+    s = programs.gas(a, al)
     conv, g = np.asarray(s.converged), np.asarray(s.gamma)
     assert conv[0] and np.isfinite(g[0])
     assert not np.any(conv[1:]) and np.all(np.isnan(g[1:]))
+    assert np.all(np.asarray(s.result)[1:] == jc.Result.INVALID_INPUT)
     for fld in ("eta", "N", "M", "kappa", "phi"):
         assert np.all(np.isnan(np.asarray(getattr(s, fld))[1:])), fld
     fy = jax.jit(lambda y: jc.F0m(y, 0.25, 0))
     out = np.asarray(fy(jnp.array([0.1, np.nan, np.inf, -np.inf])))
     assert np.isfinite(out[0]) and np.isnan(out[1])
-    # NaN inputs do not poison the gradient of a valid entry
-    gg = np.asarray(_grad_gamma(a[:4]))
-    assert np.isfinite(gg[0])
-
-
-_grad_gamma = jax.jit(jax.vmap(jax.grad(lambda a: jc.solve_gas(a, alpha=0.5).gamma)))
 
 
 def test_nonfinite_gradient_is_nan():
-    gg = np.asarray(_grad_gamma(jnp.array([1.0, np.nan, np.inf, -np.inf])))
-    assert np.all(np.isnan(gg[1:]))
+    """NaN/inf inputs give NaN derivatives (not zeros) and do not poison a valid entry's."""
+    _, da, dal = programs.gas_derivatives([1.0, np.nan, np.inf, -np.inf, 1.0], [0.5, 0.5, 0.5, 0.5, np.nan])
+    assert np.all(np.isfinite(da[0])) and np.all(np.isfinite(dal[0]))
+    assert np.all(np.isnan(da[1:, 0])) and np.all(np.isnan(dal[1:, 0]))
 
 
 def test_nonfinite_impurity_under_jit(watchdog):
-    solve_impurity = jc.solve_impurity
-    a = jnp.array([1.0, np.nan, np.inf, 1.0])
-    mu = jnp.array([2.0, 2.0, 2.0, np.nan])
-    s = jax.jit(lambda a, mu: solve_impurity(a, alpha=0.5, mass_ratio=mu))(a, mu)
+    s = programs.impurity([1.0, np.nan, np.inf, 1.0], mu=[2.0, 2.0, 2.0, np.nan])
     conv, chi = np.asarray(s.converged), np.asarray(s.chi)
     assert conv[0] and np.isfinite(chi[0])
     assert not np.any(conv[1:]) and np.all(np.isnan(chi[1:]))
+    assert np.all(np.asarray(s.result)[1:] == jc.Result.INVALID_INPUT)

@@ -24,6 +24,18 @@ def test_check_grads_solve_gas_second_order():
     check_grads(f, (1.0, 0.5), order=2, modes=("fwd",), atol=1e-6, rtol=1e-5, eps=1e-6)
 
 
+def test_check_grads_solve_gas_reverse():
+    """Reverse mode of every gas output, both branches (the default suite checks reverse mode through
+    the impurity's nested roots and forward mode of every output against finite differences)."""
+
+    @jax.jit
+    def f(aa, al):
+        s = jc.solve_gas(aa * jnp.array([0.7, 1.3]), alpha=al)
+        return jnp.concatenate([s.gamma, s.eta, s.N, s.M, s.kappa, s.phi, s.a_c])
+
+    check_grads(f, (1.0, 0.5), order=1, modes=("rev",), atol=1e-6, rtol=1e-5, eps=1e-6)
+
+
 def test_impurity_second_order_gradient():
     """d²χ/dμ² by nested implicit-function rules vs a central difference of the first derivative."""
     g1 = jax.jit(jax.vmap(jax.grad(lambda mu: jc.solve_impurity(1.2, alpha=0.6, mass_ratio=mu).chi)))
