@@ -5,7 +5,7 @@ Subcommands::
     jaxcouette figures --out DIR [--no-dsmc]      # seed paper Figs. 1(a,b), 2(a,b): PNG + CSV + JSON
     jaxcouette sweep gas --alpha 0.5 --a-min 0.62 --a-max 2 --points 200 --out sweep.csv
     jaxcouette sweep impurity --alpha 0.5 --mass-ratio 2 --out imp.csv
-    jaxcouette fit data.csv [--params alpha] [--out estimates.json]
+    jaxcouette fit data.csv [--params alpha|z|alpha,alpha12] [--out estimates.json]  # + estimates_residuals.png
     jaxcouette simulate --alpha 0.5 --wall-speed 20 --length 5.657 --mass-ratio 2 --out run.json
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
@@ -156,6 +156,10 @@ def cmd_sweep(args):
 
 
 # ------------------------------------------------------------------------------------ fit
+#: CSV columns read by ``jaxcouette fit`` (one row per shear rate); mass_ratio/size_ratio constant
+FIT_COLUMNS = ("a", "a_err", "gamma", "gamma_err", "chi", "chi_err", "cov_a_gamma", "cov_a_chi", "cov_gamma_chi")
+
+
 def _read_csv(path):
     path = pathlib.Path(path)
     if not path.exists():
@@ -176,13 +180,14 @@ def _read_csv(path):
 def cmd_fit(args):
     data = _read_csv(args.data)
     try:
-        from .fit import fit_restitution
+        from .fit import fit_restitution, plot_fit
     except ImportError as e:
         print(f"{PROG}: error: fitting is unavailable: jaxcouette.fit.fit_restitution could not be "
               f"imported ({e})", file=sys.stderr)
         return 1
     params = tuple(p.strip() for p in args.params.split(",") if p.strip())
-    fdata = {k: data[k] for k in ("a", "gamma", "gamma_err", "chi", "chi_err") if k in data}
+    fdata = {k: data[k] for k in FIT_COLUMNS if k in data}
+    ignored = [k for k in data if k not in FIT_COLUMNS and k not in ("mass_ratio", "size_ratio")]
     for name in ("mass_ratio", "size_ratio"):  # scalars: flag, else a constant CSV column
         v = getattr(args, name)
         if v is None and name in data:
@@ -192,28 +197,40 @@ def cmd_fit(args):
             v = float(u[0])
         if v is not None:
             fdata[name] = v
-    kw = dict(params=params, model=args.model)
-    if args.alpha is not None:
-        kw["alpha"] = args.alpha
-    if args.alpha12 is not None:
-        kw["alpha12"] = args.alpha12
-    print(f"[fit] {len(data['a'])} points from {args.data}, columns {', '.join(data)}; "
-          f"fitting {', '.join(params)} ({args.model}) ...", flush=True)
+    kw = dict(params=params, model=args.model, errors_in_a=args.errors_in_a, level=args.level,
+              intervals=not args.no_intervals,
+              max_ambiguity=None if args.max_ambiguity <= 0 else args.max_ambiguity)
+    for name in ("alpha", "alpha12", "z"):
+        if getattr(args, name) is not None:
+            kw[name] = getattr(args, name)
+    print(f"[fit] {len(data['a'])} points from {args.data}, columns {', '.join(k for k in data if k not in ignored)}"
+          + (f" (ignored: {', '.join(ignored)})" if ignored else "")
+          + f"; fitting {', '.join(params)} ({args.model}) ...", flush=True)
     t0 = time.perf_counter()
     res = fit_restitution(fdata, **kw)
-    est = _jsonable(res)
-    print(f"[fit] done in {time.perf_counter() - t0:.2f} s")
-    if isinstance(est, dict):
-        for k, v in est.items():
-            print(f"  {k} = {v}")
-    else:
-        print(f"  {est}")
+    print(f"[fit] done in {time.perf_counter() - t0:.2f} s: {'converged' if res.converged else 'NOT converged'} "
+          f"after {res.iterations} evaluations; errors in a: {res.errors_in_a}")
+    for k in res.names:
+        iv = "" if res.intervals is None else (f"   profile {100 * res.level:.1f} % interval "
+                                               f"[{res.intervals[k][0]:.6g}, {res.intervals[k][1]:.6g}]")
+        print(f"  {k} = {res.params[k]:.6g} ± {res.stderr[k]:.3g}{iv}")
+    print(f"  chi2 = {res.loss:.4g} for {res.dof} degrees of freedom, p = {res.p_value:.3g}")
+    print("  pulls (residual / sigma):  a      " + "  ".join(f"{o:>8}" for o in res.observables) + "  ambiguity")
+    for i, a in enumerate(data["a"]):
+        print(f"    {a:10.5g}  " + "  ".join(f"{v:8.3f}" for v in res.pulls[i]) + f"  {res.ambiguity[i]:9.3g}")
+    for n in res.notes:
+        print(f"  note: {n}")
     if args.out:
+        out = pathlib.Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        est = _jsonable(res)
         meta = dict(data=str(args.data), params=list(params), model=args.model,
                     mass_ratio=fdata.get("mass_ratio"), size_ratio=fdata.get("size_ratio"),
-                    alpha=args.alpha, alpha12=args.alpha12, result=est, **_versions())
-        pathlib.Path(args.out).write_text(json.dumps(meta, indent=2))
-        print(f"wrote {args.out}")
+                    alpha=args.alpha, alpha12=args.alpha12, z=args.z, errors_in_a=args.errors_in_a,
+                    result=est, **_versions())
+        out.write_text(json.dumps(meta, indent=2))
+        png = plot_fit(res, fdata, out.with_name(out.stem + "_residuals.png"), title=pathlib.Path(args.data).name)
+        print(f"wrote {out} and {png}")
     return 0
 
 
@@ -285,15 +302,26 @@ def build_parser():
     s.add_argument("--out", default="sweep.csv", help="CSV path (a .json sidecar is written next to it)")
     s.set_defaults(func=cmd_sweep)
 
-    t = sub.add_parser("fit", help="estimate restitution coefficient(s) from measured γ(a) [, χ(a)]")
-    t.add_argument("data", help="CSV with columns a,gamma[,gamma_err][,chi,chi_err]")
-    t.add_argument("--params", default="alpha", help="comma-separated parameters to fit (default alpha)")
+    t = sub.add_parser("fit", help="estimate model parameters from measured γ(a) [, χ(a)] with errors in a")
+    t.add_argument("data", help="CSV with columns a[,a_err],gamma[,gamma_err][,chi,chi_err]"
+                                "[,cov_a_gamma][,cov_a_chi][,cov_gamma_chi][,mass_ratio][,size_ratio]")
+    t.add_argument("--params", default="alpha",
+                   help="comma-separated parameters to fit from alpha, alpha12, mass_ratio, size_ratio, z "
+                        "(default alpha; gas data determine z only)")
     t.add_argument("--model", default="gk", choices=["gk", "viscosity"])
     t.add_argument("--mass-ratio", type=float, default=None, help="impurity μ (for χ data)")
     t.add_argument("--size-ratio", type=float, default=None, help="impurity ω (for χ data)")
     t.add_argument("--alpha", type=float, default=None, help="fixed gas α when it is not fitted")
+    t.add_argument("--z", type=float, default=None, help="fixed z = ζ/ν when neither α nor z is fitted")
     t.add_argument("--alpha12", type=float, default=None, help="fixed α12 when it is not fitted")
-    t.add_argument("--out", default=None, help="write the estimates to this JSON")
+    t.add_argument("--errors-in-a", default="profile", choices=["profile", "effective"],
+                   help="likelihood with errors in a: exact profile (default) or effective variance")
+    t.add_argument("--level", type=float, default=0.6827, help="confidence level of the profile intervals")
+    t.add_argument("--no-intervals", action="store_true", help="skip the profile-likelihood intervals")
+    t.add_argument("--max-ambiguity", type=float, default=0.25,
+                   help="refuse γ < 0 points whose ambiguity exceeds this (<= 0: never refuse)")
+    t.add_argument("--out", default=None,
+                   help="write the estimates to this JSON, and the residual plot beside it (<stem>_residuals.png)")
     t.set_defaults(func=cmd_fit)
 
     m = sub.add_parser("simulate", help="one Couette DSMC run")
