@@ -1,17 +1,26 @@
-"""Fit α and α12 to DSMC data of a granular gas + impurity in Couette flow (jaxcouette.fit).
+"""Fit the theory to DSMC data of a granular gas + impurity in Couette flow (jaxcouette.fit).
 
 The honest test of the inverse problem: the data come from the DSMC simulator (jaxcouette.dsmc),
 not from the theory. For each wall speed the DSMC run gives the bulk (a, γ, χ) with jackknife
-errors; we then fit the gas restitution α (from γ and χ) and the impurity–gas α12 (from χ), with
-the impurity mass ratio μ = 2 known, and compare with the simulated α = α12 = 0.5.
+errors *and* their covariances (a, γ and χ are measured from the same time blocks); the fit
+treats the measured shear rate as uncertain (errors-in-variables profile likelihood). Fits:
 
-    python examples/fit_restitution.py                 # 4 wall speeds, 1e4 particles, 5000 steps
+1. γ only -> z = ζ/ν (model-free: the gas data determine z and nothing else);
+2. γ only -> α through the preset ("gk": z = (1 − α)/2);
+3. γ + χ -> (α, α12) with μ known;
+4. for comparison, (3) with a treated as exact (today's common practice).
+
+Each fit reports χ², degrees of freedom, p-value, normalised residuals (pulls) and
+profile-likelihood intervals; the simulated truth is α = α12 = 0.5, μ = 2.
+
+    python examples/fit_restitution.py                 # 6 wall speeds, 1e4 particles, 5000 steps
     python examples/fit_restitution.py --particles 40000 --steps 20000 --speeds 8 12 16 20 24
 
 DSMC results are cached in OUT/dsmc_cache.json (keyed by the run settings), so reruns only fit.
-Writes OUT/fit_restitution.png and OUT/fit_restitution.json.
+Writes OUT/fit_restitution.json, OUT/fit_gamma_chi_residuals.png, OUT/fit_z_residuals.png.
 """
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -23,7 +32,27 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from jaxcouette import dsmc  # noqa: E402
-from jaxcouette.fit import FitData, fit_restitution, model_curves  # noqa: E402
+from jaxcouette.fit import FitData, fit_restitution, plot_fit  # noqa: E402
+from jaxcouette.metadata import jsonable, run_metadata  # noqa: E402
+
+NAMES = ("a", "gamma", "chi")
+
+
+def block_covariance(res, bulk_fraction=0.5):
+    """Delete-one-block jackknife covariance of the bulk (a, γ, χ) of a DSMC run.
+
+    A stop-gap until ``run_couette`` returns the covariances itself: ``measure`` on the result
+    with one time block removed gives the leave-one-out estimates.
+    """
+    B = res.blocks
+    reps = []
+    for b in range(B):
+        sums = {k: np.delete(np.asarray(v), b, axis=0) for k, v in res.sums.items()}
+        m = dsmc.measure(dataclasses.replace(res, sums=sums), bulk_fraction=bulk_fraction)
+        reps.append([m[k] for k in NAMES])
+    reps = np.asarray(reps)
+    dev = reps - reps.mean(0)
+    return (B - 1) / B * dev.T @ dev
 
 
 def run_dsmc(args):
@@ -31,23 +60,42 @@ def run_dsmc(args):
     store = json.load(open(cache)) if os.path.exists(cache) else {}
     rows = []
     for U in args.speeds:
-        key = f"U={U}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}_mu={args.mass_ratio}_seed={args.seed}"
+        key = (f"U={U}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}_"
+               f"mu={args.mass_ratio}_seed={args.seed}")
         if key not in store:
             t = time.time()
-            r = dsmc.run_couette(alpha=args.alpha, wall_speed=float(U), length=args.length,
-                                 particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
-                                 key=args.seed)
-            store[key] = {k: float(v) for k, v in r.items() if np.ndim(v) == 0 and np.isreal(v)}
+            r, res = dsmc.run_couette(alpha=args.alpha, wall_speed=float(U), length=args.length,
+                                      particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
+                                      key=args.seed, return_result=True)
+            row = {k: float(v) for k, v in r.items() if np.ndim(v) == 0 and np.isreal(v)}
+            C = block_covariance(res)
+            row.update(cov_a_gamma=float(C[0, 1]), cov_a_chi=float(C[0, 2]), cov_gamma_chi=float(C[1, 2]),
+                       wall_speed=float(U), mass_ratio=args.mass_ratio, alpha=args.alpha)
             print(f"DSMC U_w = {U}: a = {r['a']:.4f} ± {r['a_err']:.4f}, gamma = {r['gamma']:.4f} ± "
-                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}  ({time.time() - t:.0f} s)")
+                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}, corr(a, gamma) = "
+                  f"{C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]):+.2f}  ({time.time() - t:.0f} s)", flush=True)
+            store[key] = row
             json.dump(store, open(cache, "w"), indent=1)
         rows.append(store[key])
     return rows
 
 
+def summary(name, res, truth=None):
+    est = ", ".join(f"{k} = {res.params[k]:.4f} ± {res.stderr[k]:.4f} [{res.intervals[k][0]:.4f}, "
+                    f"{res.intervals[k][1]:.4f}]" for k in res.names)
+    print(f"{name}: {est}\n    chi2 = {res.loss:.2f} for {res.dof} dof (p = {res.p_value:.3g}); "
+          f"errors in a: {res.errors_in_a}; converged = {res.converged}")
+    print("    pulls " + ", ".join(f"{o}: " + " ".join(f"{v:+.2f}" for v in res.pulls[:, j])
+                                    for j, o in enumerate(res.observables)))
+    return {"params": res.params, "stderr": res.stderr, "intervals": res.intervals, "chi2": res.loss,
+            "dof": res.dof, "p_value": res.p_value, "pulls": res.pulls, "observables": res.observables,
+            "shear_rates": res.shear_rates, "ambiguity": res.ambiguity, "notes": res.notes,
+            "converged": res.converged, "truth": truth}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--speeds", type=float, nargs="+", default=[10.0, 14.0, 18.0, 22.0])
+    p.add_argument("--speeds", type=float, nargs="+", default=[7.0, 10.0, 13.0, 16.0, 20.0, 24.0])
     p.add_argument("--length", type=float, default=10 / 2**0.5, help="plate separation in mean free paths")
     p.add_argument("--particles", type=int, default=10_000)
     p.add_argument("--steps", type=int, default=5000)
@@ -61,51 +109,34 @@ def main():
     t0 = time.time()
     rows = run_dsmc(args)
     t_dsmc = time.time() - t0
-    col = lambda k: np.array([r[k] for r in rows])
-    a, g, ge, c, ce = col("a"), col("gamma"), col("gamma_err"), col("chi"), col("chi_err")
-    data = FitData(a=a, gamma=g, gamma_err=ge, chi=c, chi_err=ce, mass_ratio=args.mass_ratio)
-
     t1 = time.time()
-    both = fit_restitution(data, params=("alpha", "alpha12"))
-    gas_only = fit_restitution(FitData(a=a, gamma=g, gamma_err=ge), params=("alpha",))
+    data = FitData.from_measurements(rows)  # a, a_err, gamma, chi, errors and block covariances
+    gas = FitData.from_measurements(rows, observables=("gamma",))
+    naive = dataclasses.replace(data, a_err=None, cov_a_gamma=None, cov_a_chi=None)
+    fits = {
+        "gamma -> z": (fit_restitution(gas, params=("z",)), {"z": 0.5 * (1 - args.alpha)}),
+        "gamma -> alpha (gk)": (fit_restitution(gas, params=("alpha",)), {"alpha": args.alpha}),
+        "gamma + chi -> alpha, alpha12": (fit_restitution(data, params=("alpha", "alpha12")),
+                                          {"alpha": args.alpha, "alpha12": args.alpha}),
+        "gamma + chi -> alpha, alpha12 (a taken as exact)": (
+            fit_restitution(naive, params=("alpha", "alpha12")),
+            {"alpha": args.alpha, "alpha12": args.alpha}),
+    }
     t_fit = time.time() - t1
-    dof = 2 * len(a) - 2
-    print(f"\nDSMC truth: alpha = alpha12 = {args.alpha}, mass ratio {args.mass_ratio}")
-    for name, res in (("gamma + chi -> (alpha, alpha12)", both), ("gamma only -> alpha", gas_only)):
-        est = ", ".join(f"{k} = {res.params[k]:.4f} ± {res.stderr[k]:.4f}" for k in res.names)
-        print(f"{name}: {est}; chi2 = {res.loss:.2f}, {res.iterations} iterations, converged = {res.converged}")
-    print(f"(chi2/dof = {both.loss / max(dof, 1):.2f}; errors ignore the uncertainty of a; "
-          f"DSMC {t_dsmc:.0f} s, fits {t_fit:.0f} s)")
-
-    out = {"data": rows, "truth": {"alpha": args.alpha, "alpha12": args.alpha, "mass_ratio": args.mass_ratio},
-           "fit_alpha_alpha12": {"params": both.params, "stderr": both.stderr, "chi2": both.loss,
-                                 "covariance": np.asarray(both.covariance).tolist(),
-                                 "iterations": both.iterations, "converged": both.converged},
-           "fit_alpha_gamma_only": {"params": gas_only.params, "stderr": gas_only.stderr, "chi2": gas_only.loss,
-                                    "iterations": gas_only.iterations, "converged": gas_only.converged},
-           "settings": vars(args), "dsmc_seconds": t_dsmc, "fit_seconds": t_fit}
-    json.dump(out, open(os.path.join(args.out, "fit_restitution.json"), "w"), indent=1)
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    grid = np.linspace(max(0.9 * a.min(), 0.05), 1.1 * a.max(), 60)
-    fitc = model_curves(both, grid, mass_ratio=args.mass_ratio)
-    true = model_curves({"alpha": args.alpha}, grid, mass_ratio=args.mass_ratio)
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for axi, (y, ye, k, lab) in zip(ax, ((g, ge, "gamma", r"$\gamma$"), (c, ce, "chi", r"$\chi = T_1/T_2$"))):
-        axi.errorbar(a, y, yerr=ye, xerr=col("a_err"), fmt="o", label="DSMC")
-        axi.plot(grid, fitc[k], "-", label=rf"fit $\alpha$={both.params['alpha']:.3f}, $\alpha_{{12}}$={both.params['alpha12']:.3f}")
-        axi.plot(grid, true[k], "--", label=rf"theory at simulated $\alpha$={args.alpha}")
-        axi.set_xlabel("reduced shear rate $a$")
-        axi.set_ylabel(lab)
-        axi.legend(fontsize=8)
-    fig.suptitle(f"Couette DSMC (gk, mu = {args.mass_ratio}) vs fitted theory")
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, "fit_restitution.png"), dpi=120)
-    print(f"wrote {args.out}/fit_restitution.png, {args.out}/fit_restitution.json")
+    print(f"\nDSMC truth: alpha = alpha12 = {args.alpha} (z = {0.5 * (1 - args.alpha):g} for gk), "
+          f"mass ratio {args.mass_ratio}; {len(rows)} wall speeds")
+    out = {"data": rows, "fits": {}}
+    for name, (res, truth) in fits.items():
+        out["fits"][name] = summary(name, res, truth)
+    print(f"(DSMC {t_dsmc:.0f} s, fits {t_fit:.0f} s)")
+    both = fits["gamma + chi -> alpha, alpha12"][0]
+    zfit = fits["gamma -> z"][0]
+    p1 = plot_fit(both, data, os.path.join(args.out, "fit_gamma_chi_residuals.png"),
+                  title=f"DSMC (kinetic model, gk, α = α12 = {args.alpha}, μ = {args.mass_ratio:g})")
+    p2 = plot_fit(zfit, gas, os.path.join(args.out, "fit_z_residuals.png"), title="DSMC gas data, z = ζ/ν fitted")
+    out.update(run_metadata(**vars(args)), dsmc_seconds=t_dsmc, fit_seconds=t_fit)
+    json.dump(jsonable(out), open(os.path.join(args.out, "fit_restitution.json"), "w"), indent=1)
+    print(f"wrote {args.out}/fit_restitution.json, {p1}, {p2}")
 
 
 if __name__ == "__main__":
