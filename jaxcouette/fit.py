@@ -82,7 +82,11 @@ give different α for the same data); α and ρ are not separable from gas data 
 ``params=("alpha", "z")`` is refused. χ data add what the gas cannot see: the impurity laws
 β(χ), z₁(χ) depend on α through (1+α) and on α₁₂, μ, ω directly, so χ(a) at a known z constrains
 α (hence ρ) and α₁₂ — given γ and χ data, the α fitted from γ alone and from γ + χ agreeing is a
-test of the preset. With χ data, ``"z"`` may replace ``"alpha"`` for a preset model
+test of the preset. Size of the effect (``benchmarks/fit_coverage.py``, α = α₁₂ = 0.5, μ = 2, five
+χ with σ = 0.005 at a = 0.9 … 1.8, z known): ∂χ/∂α at fixed z is −1.3 … −1.7, so χ fixes α, hence
+ρ = 2z/(1 − α), to ±0.0015 (ρ ± 0.003: "gk" ρ = 1 and "viscosity" ρ = 5/3 are far apart) when α₁₂
+is known; with α₁₂ free too, ∂χ/∂α₁₂ is only 0.04 … 0.07 and the two are 95 % correlated
+(α ± 0.005, α₁₂ ± 0.12). With χ data, ``"z"`` may replace ``"alpha"`` for a preset model
 (α = 1 − 2z/ρ).
 
 Intervals
@@ -1315,8 +1319,9 @@ def plot_fit(result, data, path, *, title=None, dpi=130):
         if np.any(neg):
             bot.plot(a[neg], pulls[neg], "o", color="k", mfc="white", ms=5)
             for ai, pi, ambi in zip(a[neg], pulls[neg], np.asarray(result.ambiguity)[neg]):
-                bot.annotate(f"A = {ambi:.2g}", (ai, pi), textcoords="offset points", xytext=(5, -11), fontsize=7)
-        lim = max(3.0, 1.15 * float(np.nanmax(np.abs(pulls))) if pulls.size else 3.0)
+                bot.annotate(f"A = {ambi:.2g}", (ai, pi), textcoords="offset points", xytext=(7, 0), va="center",
+                             fontsize=7)
+        lim = max(3.0, 1.25 * float(np.nanmax(np.abs(pulls))) if pulls.size else 3.0)
         bot.set_ylim(-lim, lim)
         bot.set_xlabel(r"reduced shear rate $a$")
         bot.set_ylabel(r"pull $\tilde r/\sqrt{S}$")

@@ -298,6 +298,18 @@ def test_impurity_chi_recovers_alpha12(impurity_truth):
                                       "size_ratio": 1.0})
 
 
+@pytest.mark.parametrize("name, true", [("mass_ratio", 2.0), ("size_ratio", 1.5)])
+def test_impurity_ratios_can_be_fitted(name, true):
+    """μ or ω from noiseless γ + χ data (the other impurity parameters known)."""
+    s = jc.solve_impurity(A_IMP, alpha=0.6, mass_ratio=2.0, size_ratio=1.5)
+    known = {"mass_ratio": 2.0, "size_ratio": 1.5}
+    known.pop(name)
+    d = FitData(a=A_IMP, gamma=np.asarray(s.gas.gamma), gamma_err=np.full(5, 0.002), chi=np.asarray(s.chi),
+                chi_err=np.full(5, 0.005), **known)
+    r = fit_restitution(d, params=(name,), alpha=0.6, init={name: 1.0}, intervals=False)
+    assert r.converged and abs(r.params[name] - true) < 1e-6 * true and r.values[name] == r.params[name]
+
+
 def test_joint_gamma_chi_with_errors_in_a(impurity_truth):
     """γ and χ at the same noisy a: the joint covariance S (correlated through the common a error)."""
     g, chi = impurity_truth
