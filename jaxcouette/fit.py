@@ -1285,7 +1285,7 @@ def plot_fit(result, data, path, *, title=None, dpi=130):
     gs = fig.add_gridspec(2, len(obs), height_ratios=(2.2, 1.0))
     lo_a, hi_a = float(np.min(a)), float(np.max(a))
     pad = 0.06 * max(hi_a - lo_a, 0.05)
-    grid = np.linspace(max(lo_a - pad, 1e-3), hi_a + pad, 160)
+    grid = np.linspace(max(lo_a - pad, 1e-3), hi_a + pad, 64)  # 64: the solvers' 64-point bucket
     curves = model_curves(result, grid)
     if "gamma" in obs:
         neg = np.asarray(result.model_values)[:, obs.index("gamma")] < 0
