@@ -1,101 +1,152 @@
-"""DSMC throughput and accuracy-vs-cost benchmark (jaxcouette.dsmc).
+"""DSMC throughput: one system, single run vs ensemble of 4, one vs two (forced host) devices,
+float64 vs float32 particles; and (``--accuracy``) what float32 does to γ, η*, χ.
 
-Prints particle-updates per second (particles × steps / wall time, compilation excluded) for the
-gas-only and gas + impurity Couette scenes at 10^5 particles per species, and a small table of the
-statistical error of the USF reduced shear rate and of η* versus particle number and run length.
-Saves CSV files under --out (default out/).
+System: Couette B2 of THEORY.md §9.5 (gk, α = α12 = 0.5, μ = 2, L = 8, U_w = 20, 100 cells,
+Δt = 0.01), ``--particles`` per species. Speed = particle-updates per second of all species and
+members (:func:`jaxcouette.dsmc.throughput`: the compiled time loop as ``simulate`` runs it,
+sampling every 5th step, compilation excluded). Every configuration runs in its own process (two
+host devices need ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before jax starts) and
+the configurations are measured in ``--rounds`` interleaved rounds, best round kept (the machine
+may be shared). Writes ``dsmc_throughput.csv`` (+ ``.json`` with settings, versions, machine).
 
-    python benchmarks/dsmc_throughput.py [--particles 100000] [--steps 300] [--quick]
+    python benchmarks/dsmc_throughput.py [--particles 20000] [--steps 400] [--rounds 2]
+    python benchmarks/dsmc_throughput.py --accuracy [--steps 10000]   # float32 vs float64 at B2
 """
 import argparse
 import csv
+import json
 import os
-import platform
+import subprocess
 import sys
-import time
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-import jax.numpy as jnp  # noqa: E402
-
-from jaxcouette import dsmc  # noqa: E402
-
-ENGINE = sys.modules["jaxcouette.dsmc.simulate"]
+CONFIGS = [  # (ensemble, devices, precision)
+    (1, 1, "float64"), (4, 1, "float64"), (4, 2, "float64"),
+    (1, 1, "float32"), (4, 1, "float32"), (4, 2, "float32"),
+]
 
 
-def machine():
-    return (f"{platform.platform()} | {platform.processor() or platform.machine()} | "
-            f"{os.cpu_count()} CPUs | jax {jax.__version__} ({jax.default_backend()}) | float64")
+def setup(particles, ensemble, precision, key_offset=0):
+    from jaxcouette import dsmc
+
+    E = ensemble
+    return dsmc.couette(alpha=0.5, wall_speed=[20.0] * E if E > 1 else 20.0, length=8.0, particles=particles,
+                        mass_ratio=2.0, precision=precision)
 
 
-def throughput(scene, steps):
-    st = dsmc.init_state(scene, 0)
-    b = ENGINE._initial_budgets(scene)
-    for _ in range(2):  # adapt random tables and compile
-        st, _, mx = ENGINE._chunk(scene, b, st, jnp.int32(100), False)
-        b = ENGINE._adapt(b, mx, scene)
-    res = {}
-    for sample in (False, True):
-        n = steps // scene.sample_every if sample else steps
-        st, _, _ = ENGINE._chunk(scene, b, st, jnp.int32(max(1, n // 10)), sample)
-        jax.block_until_ready(st)
-        t = time.perf_counter()
-        st, _, _ = ENGINE._chunk(scene, b, st, jnp.int32(n), sample)
-        jax.block_until_ready(st)
-        dt = time.perf_counter() - t
-        nsteps = n * (scene.sample_every if sample else 1)
-        npart = scene.gas.particles + (scene.impurity.particles if scene.impurity else 0)
-        res["sampling" if sample else "plain"] = (npart * nsteps / dt, dt / nsteps)
-    return res
+def one(cfg):
+    """Measure one configuration in this process (XLA_FLAGS already set by the parent)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxcouette import dsmc
+
+    scene, params = setup(cfg["particles"], cfg["ensemble"], cfg["precision"])
+    t = dsmc.throughput(scene, params, steps=cfg["steps"], devices=cfg["devices"] if cfg["devices"] > 1 else None)
+    print(json.dumps(dict(cfg, updates_per_s=t.updates_per_s, ms_per_step=1e3 * t.seconds_per_step,
+                          compile_s=t.compile_seconds)))
+
+
+def accuracy(args):
+    """float32 vs float64 at B2 (4-member ensembles, the same member keys): γ, η*, χ."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from jaxcouette import dsmc
+    from jaxcouette.metadata import machine_line, run_metadata
+
+    rows = []
+    for prec in ("float64", "float32"):
+        scene, params = setup(args.particles, 4, prec)
+        r = dsmc.simulate(scene, params, key=3, steps=args.steps, transient=(3 * args.steps) // 8,
+                          blocks=10, progress=True)
+        m = dsmc.measure(r)
+        for i in range(4):
+            rows.append(dict(precision=prec, member=i, wall_s=r.wall_time,
+                             **{k: float(np.ravel(getattr(m, k)[i])[0]) for k in
+                                ("a", "a_err", "gamma", "gamma_err", "eta", "eta_err", "chi", "chi_err")}))
+    print(machine_line())
+    print(f"B2, {args.particles} particles/species, {args.steps} steps, 4 members per precision (same keys)")
+    print(f"{'':9s} " + " ".join(f"{k:>17s}" for k in ("a", "gamma", "eta*", "chi")) + "   wall s")
+    means = {}
+    for prec in ("float64", "float32"):
+        sel = [r for r in rows if r["precision"] == prec]
+        means[prec] = {}
+        cells = []
+        for k in ("a", "gamma", "eta", "chi"):
+            v = np.array([r[k] for r in sel])
+            e = np.sqrt(np.sum(np.array([r[k + "_err"] for r in sel]) ** 2)) / len(sel)
+            means[prec][k] = (v.mean(), e)
+            cells.append(f"{v.mean():9.5f} ± {e:.5f}")
+        print(f"{prec:9s} " + " ".join(cells) + f"   {sel[0]['wall_s']:.0f}")
+    diff = []
+    for k in ("a", "gamma", "eta", "chi"):
+        (m64, e64), (m32, e32) = means["float64"][k], means["float32"][k]
+        diff.append(f"{m32 - m64:+9.5f} ({(m32 - m64) / np.hypot(e64, e32):+.1f}σ)")
+    print(f"{'32 − 64':9s} " + " ".join(f"{d:>17s}" for d in diff))
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "dsmc_float32_accuracy.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with open(os.path.join(args.out, "dsmc_float32_accuracy.json"), "w") as f:
+        json.dump(run_metadata(system="B2", particles=args.particles, steps=args.steps, members=4), f, indent=1)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--particles", type=int, default=100_000)
-    ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--quick", action="store_true", help="skip the accuracy-vs-cost table")
+    ap.add_argument("--particles", type=int, default=20_000, help="particles per species")
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--accuracy", action="store_true", help="float32 vs float64 results at B2 instead")
+    ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="out")
     args = ap.parse_args()
-    os.makedirs(args.out, exist_ok=True)
-    print("machine:", machine())
+    if args.one:
+        return one(json.loads(args.one))
+    if args.accuracy:
+        return accuracy(args)
+    best = {}
+    for rnd in range(args.rounds):
+        for E, D, prec in CONFIGS:
+            cfg = dict(ensemble=E, devices=D, precision=prec, particles=args.particles, steps=args.steps)
+            env = dict(os.environ)
+            if D > 1:
+                env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={D}"
+            out = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], env=env,
+                                 capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+            r = json.loads(out)
+            k = (E, D, prec)
+            if k not in best or r["updates_per_s"] > best[k]["updates_per_s"]:
+                best[k] = r
+            print(f"round {rnd + 1}: ensemble {E}, {D} device(s), {prec}: {r['updates_per_s']:.3g} updates/s",
+                  flush=True)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxcouette.metadata import machine_line, run_metadata
+
+    print("\n" + machine_line())
+    print(f"B2 system, {args.particles} particles per species (gas + impurity), {args.steps} timed steps, "
+          f"best of {args.rounds} interleaved rounds")
+    base = best[(1, 1, "float64")]["updates_per_s"]
+    print(f"{'ensemble':>8s} {'devices':>7s} {'precision':>9s} {'updates/s':>10s} {'ms/step':>8s} {'vs single f64':>13s} {'compile s':>9s}")
     rows = []
-    for label, mr in (("gas only", None), ("gas + impurity", 2.0)):
-        sc = dsmc.couette_scene(alpha=0.5, wall_speed=20.0, length=8.0, particles=args.particles,
-                                mass_ratio=mr)
-        r = throughput(sc, args.steps)
-        for mode, (ups, sps) in r.items():
-            rows.append({"scene": label, "mode": mode, "particles_per_species": args.particles,
-                         "updates_per_s": ups, "updates_per_s_per_core": ups / (os.cpu_count() or 1),
-                         "ms_per_step": 1e3 * sps})
-    print(f"\n{'scene':16s} {'steps':9s} {'particle-updates/s':>19s} {'per core':>10s} {'ms/step':>8s}")
-    for r in rows:
-        print(f"{r['scene']:16s} {r['mode']:9s} {r['updates_per_s']:19.3g} {r['updates_per_s_per_core']:10.3g}"
-              f" {r['ms_per_step']:8.2f}")
+    for E, D, prec in CONFIGS:
+        r = best[(E, D, prec)]
+        r["speedup"] = r["updates_per_s"] / base
+        rows.append(r)
+        print(f"{E:8d} {D:7d} {prec:>9s} {r['updates_per_s']:10.3g} {r['ms_per_step']:8.2f} {r['speedup']:13.2f} "
+              f"{r['compile_s']:9.1f}")
+    os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "dsmc_throughput.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    if args.quick:
-        return
-    # accuracy vs cost: homogeneous USF (gk, alpha = 0.5): error bars of a and eta* (jackknife)
-    acc = []
-    for N, steps in ((5_000, 2000), (20_000, 2000), (20_000, 8000), (80_000, 2000)):
-        t = time.perf_counter()
-        r = dsmc.run_usf(alpha=0.5, particles=N, steps=steps, dt=0.02, key=1, progress=False)
-        wall = time.perf_counter() - t
-        acc.append({"particles": N, "steps": steps, "wall_s": wall, "a": r["a"], "a_err": r["a_err"],
-                    "eta": r["eta"], "eta_err": r["eta_err"], "N": r["N"], "N_err": r["N_err"]})
-    print(f"\nUSF accuracy vs cost (gk, alpha=0.5; theory a_th=0.76547, eta*=0.64, N=0.6):")
-    print(f"{'particles':>9s} {'steps':>6s} {'wall s':>7s} {'a':>8s} {'±':>7s} {'eta*':>7s} {'±':>7s} {'N':>7s} {'±':>7s}")
-    for r in acc:
-        print(f"{r['particles']:9d} {r['steps']:6d} {r['wall_s']:7.1f} {r['a']:8.4f} {r['a_err']:7.4f} "
-              f"{r['eta']:7.4f} {r['eta_err']:7.4f} {r['N']:7.4f} {r['N_err']:7.4f}")
-    with open(os.path.join(args.out, "dsmc_accuracy_vs_cost.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(acc[0]))
-        w.writeheader()
-        w.writerows(acc)
-    print("error ∝ (particles × sampled steps)^(-1/2); cost ∝ particles × steps (O(N) per step).")
+    with open(os.path.join(args.out, "dsmc_throughput.json"), "w") as f:
+        json.dump(run_metadata(system="B2", particles=args.particles, steps=args.steps, rounds=args.rounds), f,
+                  indent=1)
 
 
 if __name__ == "__main__":

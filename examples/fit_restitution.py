@@ -27,22 +27,23 @@ from jaxcouette.fit import FitData, fit_restitution, model_curves  # noqa: E402
 
 
 def run_dsmc(args):
+    """One DSMC ensemble over the wall speeds (one compiled program), cached per settings."""
     cache = os.path.join(args.out, "dsmc_cache.json")
     store = json.load(open(cache)) if os.path.exists(cache) else {}
-    rows = []
-    for U in args.speeds:
-        key = f"U={U}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}_mu={args.mass_ratio}_seed={args.seed}"
-        if key not in store:
-            t = time.time()
-            r = dsmc.run_couette(alpha=args.alpha, wall_speed=float(U), length=args.length,
-                                 particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
-                                 key=args.seed)
-            store[key] = {k: float(v) for k, v in r.items() if np.ndim(v) == 0 and np.isreal(v)}
+    key = (f"U={args.speeds}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}"
+           f"_mu={args.mass_ratio}_seed={args.seed}")
+    if key not in store:
+        t = time.time()
+        m = dsmc.run_couette(alpha=args.alpha, wall_speed=[float(U) for U in args.speeds], length=args.length,
+                             particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
+                             key=args.seed, progress=True)
+        store[key] = m.rows()
+        for U, r in zip(args.speeds, store[key]):
             print(f"DSMC U_w = {U}: a = {r['a']:.4f} ± {r['a_err']:.4f}, gamma = {r['gamma']:.4f} ± "
-                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}  ({time.time() - t:.0f} s)")
-            json.dump(store, open(cache, "w"), indent=1)
-        rows.append(store[key])
-    return rows
+                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}")
+        print(f"DSMC ensemble of {len(args.speeds)} wall speeds: {time.time() - t:.0f} s")
+        json.dump(store, open(cache, "w"), indent=1)
+    return store[key]
 
 
 def main():

@@ -7,6 +7,7 @@ Subcommands::
     jaxcouette sweep impurity --alpha 0.5 --mass-ratio 2 --out imp.csv
     jaxcouette fit data.csv [--params alpha] [--out estimates.json]
     jaxcouette simulate --alpha 0.5 --wall-speed 20 --length 5.657 --mass-ratio 2 --out run.json
+    jaxcouette simulate ... --checkpoint run.ckpt.npz      # restart file; --resume run.ckpt.npz continues
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -269,38 +270,57 @@ def cmd_fit(args):
 
 
 # ------------------------------------------------------------------------------- simulate
+def _print_measurement(m):
+    keys = ["a", "gamma", "eta", "N", "M", "Pyy", "kappa", "phi"]
+    for k in keys:
+        print(f"  {k:>6} = {float(getattr(m, k)): .5f} ± {float(getattr(m, k + '_err')):.5f}")
+    for j, mu in enumerate(np.atleast_1d(m.params.mass_ratio)):
+        print(f"  impurity mu = {mu:g}:")
+        for k in ("chi", "eta1", "N1", "M1", "Pyy1", "kappa1", "phi1"):
+            print(f"  {k:>6} = {float(getattr(m, k)[j]): .5f} ± {float(getattr(m, k + '_err')[j]):.5f}")
+
+
 def cmd_simulate(args):
     from . import dsmc
+    from .metadata import run_metadata
 
-    length = args.length
-    if args.l_sim is not None:
-        if length is not None:
-            raise CLIError("give either --length (mean free paths) or --l-sim, not both")
-        length = args.l_sim / dsmc.MEAN_FREE_PATH
-    if length is None:
-        length = 8.0 / math.sqrt(2.0)
-    print(f"[simulate] Couette DSMC: alpha = {args.alpha:g}, U_w = {args.wall_speed:g}, "
-          f"length = {length:.4g} mfp (L_sim = {length * dsmc.MEAN_FREE_PATH:.4g}), "
-          f"{args.particles} particles, {args.steps} steps"
-          + (f", impurity mu = {args.mass_ratio:g}" if args.mass_ratio is not None else "") + " ...",
-          flush=True)
-    r = dsmc.run_couette(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
-                         particles=args.particles, steps=args.steps, key=args.key,
-                         mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
-                         alpha12=args.alpha12, model=args.model, progress=True)
-    keys = ["a", "gamma", "eta", "N", "M", "Pyy"]
-    if args.mass_ratio is not None:
-        keys += ["chi", "eta1", "N1", "M1"]
-    for k in keys:
-        if k in r:
-            print(f"  {k:>6} = {float(r[k]): .5f} ± {float(r.get(k + '_err', float('nan'))):.5f}")
-    settings = dict(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
-                    L_sim=length * dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
-                    key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
-                    alpha12=args.alpha12, model=args.model)
+    if args.resume:
+        print(f"[simulate] resuming {args.resume} ...", flush=True)
+        res = dsmc.resume(args.resume, progress=True)
+        m = dsmc.measure(res)
+        settings = dict(resumed_from=str(args.resume), scene=res.scene.to_dict(),
+                        params=res.params.to_dict(), steps=res.steps)
+    else:
+        if args.alpha is None or args.wall_speed is None:
+            raise CLIError("simulate needs --alpha and --wall-speed (or --resume CHECKPOINT)")
+        length = args.length
+        if args.l_sim is not None:
+            if length is not None:
+                raise CLIError("give either --length (mean free paths) or --l-sim, not both")
+            length = args.l_sim / dsmc.MEAN_FREE_PATH
+        if length is None:
+            length = 8.0 / math.sqrt(2.0)
+        print(f"[simulate] Couette DSMC (kinetic model): alpha = {args.alpha:g}, U_w = {args.wall_speed:g}, "
+              f"length = {length:.4g} mfp (L_sim = {length * dsmc.MEAN_FREE_PATH:.4g}), "
+              f"{args.particles} particles, {args.steps} steps, {args.precision}"
+              + (f", impurity mu = {args.mass_ratio:g}" if args.mass_ratio is not None else "") + " ...",
+              flush=True)
+        m, res = dsmc.run_couette(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+                                  particles=args.particles, steps=args.steps, key=args.key,
+                                  mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
+                                  alpha12=args.alpha12, model=args.model, precision=args.precision,
+                                  checkpoint=args.checkpoint, progress=True, return_result=True)
+        settings = dict(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+                        L_sim=length * dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
+                        key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
+                        alpha12=args.alpha12, model=args.model, precision=args.precision,
+                        command=" ".join([PROG] + list(args.argv)))
+    _print_measurement(m)
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(_jsonable(dict(settings=settings, results=r, **_versions())), indent=2))
+    meta = run_metadata(**settings)
+    out.write_text(json.dumps(_jsonable(dict(meta, results=m.rows()[0], measurement=m.to_dict(),
+                                             wall_time=res.wall_time)), indent=2))
     print(f"wrote {out}")
     return 0
 
@@ -347,9 +367,9 @@ def build_parser():
     t.add_argument("--out", default=None, help="write the estimates to this JSON")
     t.set_defaults(func=cmd_fit)
 
-    m = sub.add_parser("simulate", help="one Couette DSMC run")
-    m.add_argument("--alpha", type=float, required=True)
-    m.add_argument("--wall-speed", type=float, required=True, help="relative wall speed U_w (T_w = 1)")
+    m = sub.add_parser("simulate", help="one Couette DSMC run of the kinetic model")
+    m.add_argument("--alpha", type=float, default=None)
+    m.add_argument("--wall-speed", type=float, default=None, help="relative wall speed U_w (T_w = 1)")
     m.add_argument("--length", type=float, default=None,
                    help="plate separation in mean free paths (default 8/√2 = run B2)")
     m.add_argument("--l-sim", type=float, default=None, help="plate separation in simulation units")
@@ -360,6 +380,10 @@ def build_parser():
     m.add_argument("--alpha12", type=float, default=None)
     m.add_argument("--model", default="gk", choices=["gk", "viscosity"])
     m.add_argument("--key", type=int, default=0)
+    m.add_argument("--precision", default="float64", choices=["float64", "float32"],
+                   help="particle state precision (cell sums stay float64)")
+    m.add_argument("--checkpoint", default=None, metavar="NPZ", help="write a restart file during the run")
+    m.add_argument("--resume", default=None, metavar="NPZ", help="continue a run from its restart file")
     m.add_argument("--out", default="results.json")
     m.set_defaults(func=cmd_simulate)
     return p

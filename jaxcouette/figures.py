@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import pathlib
 import platform
 import time
@@ -75,32 +74,46 @@ def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=24
 
 
 # ------------------------------------------------------------------------------------- DSMC
+#: Legend label of the simulation symbols: which DSMC (the BGK-type kinetic model, THEORY.md §9).
+DSMC_LABEL = "DSMC (kinetic model)"
+#: Point fields besides DSMC_KEYS (with _err): the jackknife covariances a fit with errors in a needs.
+DSMC_COVARIANCES = ("cov_a_gamma", "cov_a_chi")
+
+
 def run_dsmc_points(*, alpha=ALPHA, runs=DSMC_RUNS, mass_ratios=MASS_RATIOS, particles=5000,
-                    steps=4000, key=0, model="gk", progress=True):
-    """Short Couette DSMC runs (one per wall speed and mass ratio); returns a list of dicts."""
+                    steps=4000, key=0, model="gk", progress=True, devices=None):
+    """Couette DSMC at every (U_w, L_sim) of ``runs`` with every mass ratio, as **one** ensemble
+    run: the wall speeds are the members (one compiled program), the mass ratios are impurity
+    species sharing each member's gas (tracers do not act on the gas). Returns a list of point
+    dicts (one per wall speed and mass ratio)."""
     from jaxcouette import dsmc
 
+    uw = [float(u) for u, _ in runs]
+    lsim = np.array([float(L) for _, L in runs])
+    _log(progress, f"[figures] DSMC ({DSMC_LABEL}): one ensemble of {len(runs)} wall speeds "
+                   f"(U_w = {', '.join(f'{u:g}' for u in uw)}) x {len(mass_ratios)} impurity species "
+                   f"(mu = {', '.join(f'{m:g}' for m in mass_ratios)}), {particles} particles/species, "
+                   f"{steps} steps ...")
+    t0 = time.perf_counter()
+    m = dsmc.run_couette(alpha=alpha, wall_speed=uw, length=lsim / dsmc.MEAN_FREE_PATH,
+                         particles=particles, steps=steps, key=key, mass_ratio=tuple(mass_ratios),
+                         model=model, progress=progress, devices=devices)
+    dt = time.perf_counter() - t0
     points = []
-    n = len(runs) * len(mass_ratios)
-    i = 0
-    for uw, lsim in runs:
-        for mu in mass_ratios:
-            i += 1
-            _log(progress, f"[figures] DSMC {i}/{n}: U_w = {uw:g}, L_sim = {lsim:g}, mu = {mu:g}, "
-                           f"{particles} particles/species, {steps} steps ...")
-            t0 = time.perf_counter()
-            r = dsmc.run_couette(alpha=alpha, wall_speed=uw, length=lsim / math.sqrt(2.0),
-                                 particles=particles, steps=steps, key=key, mass_ratio=mu,
-                                 model=model, progress=False)
-            dt = time.perf_counter() - t0
-            p = {"U_w": float(uw), "L_sim": float(lsim), "mu": float(mu), "particles": int(particles),
+    for i, (u, L) in enumerate(zip(uw, lsim)):
+        for j, mu in enumerate(mass_ratios):
+            p = {"U_w": u, "L_sim": float(L), "mu": float(mu), "particles": int(particles),
                  "steps": int(steps), "key": int(key), "seconds": dt}
-            for k in DSMC_KEYS:
-                p[k] = float(r[k])
-                p[k + "_err"] = float(r[k + "_err"])
+            for k in DSMC_KEYS:  # gas fields: one value per member; impurity fields: per species
+                v, e = np.asarray(getattr(m, k))[i], np.asarray(getattr(m, k + "_err"))[i]
+                p[k], p[k + "_err"] = (float(v[j]), float(e[j])) if v.ndim else (float(v), float(e))
+            p["cov_a_gamma"] = float(m.cov_a_gamma[i])
+            p["cov_a_chi"] = float(m.cov_a_chi[i, j])
             points.append(p)
-            _log(progress, f"[figures]   a = {p['a']:.4f} ± {p['a_err']:.4f}, gamma = {p['gamma']:.4f} "
-                           f"± {p['gamma_err']:.4f}, chi = {p['chi']:.4f} ± {p['chi_err']:.4f} ({dt:.1f} s)")
+            _log(progress, f"[figures]   U_w = {u:g}, mu = {mu:g}: a = {p['a']:.4f} ± {p['a_err']:.4f}, "
+                           f"gamma = {p['gamma']:.4f} ± {p['gamma_err']:.4f}, chi = {p['chi']:.4f} ± "
+                           f"{p['chi_err']:.4f}")
+    _log(progress, f"[figures]   DSMC done in {dt:.1f} s")
     return points
 
 
@@ -114,15 +127,13 @@ def load_cached_points(path=CACHE_FILE):
 
 
 def save_cache(points, path, settings):
-    import jax
-
-    import jaxcouette as jc
+    """Write a DSMC data set (points + :func:`jaxcouette.metadata.run_metadata` of ``settings``)."""
+    from jaxcouette.metadata import run_metadata
 
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(settings, jaxcouette=jc.__version__, jax=jax.__version__,
-                python=platform.python_version(), machine=platform.platform())
-    path.write_text(json.dumps({"settings": meta, "points": points}, indent=1))
+    meta = run_metadata(**dict(settings, label=DSMC_LABEL))
+    path.write_text(json.dumps({"settings": meta["settings"], "metadata": meta, "points": points}, indent=1))
 
 
 # ---------------------------------------------------------------------------------- output
@@ -184,7 +195,7 @@ def _panel(ax, name, th, pts):
     if name == "1a":
         _branch_plot(ax, th, th["gamma"], "-", "theory")
         # the impurity is a tracer: runs with the same key share the gas, so plot each U_w once
-        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, "DSMC")
+        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$\gamma$")
         ax.set_title(r"(a) curvature parameter $\gamma$")
@@ -192,22 +203,22 @@ def _panel(ax, name, th, pts):
     elif name == "1b":
         _branch_plot(ax, th, th["chi_mu2"], "-", r"theory, $\mu=2$")
         _branch_plot(ax, th, th["chi_mu0.5"], "--", r"theory, $\mu=0.5$")
-        _points(ax, mu_pts[2.0], "chi", True, r"DSMC, $\mu=2$")
-        _points(ax, mu_pts[0.5], "chi", False, r"DSMC, $\mu=0.5$")
+        _points(ax, mu_pts[2.0], "chi", True, DSMC_LABEL + r", $\mu=2$")
+        _points(ax, mu_pts[0.5], "chi", False, DSMC_LABEL + r", $\mu=0.5$")
         ax.set_ylabel(r"$\chi = T_1/T_2$")
         ax.set_title(r"(b) temperature ratio $\chi$")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2a":
         _branch_plot(ax, th, th["eta1_mu2"], "-", r"$\eta_1^*$ theory")
         _branch_plot(ax, th, th["N1_mu2"], "--", r"$N_1$ theory")
-        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ DSMC")
-        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ DSMC", marker="s")
+        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ " + DSMC_LABEL)
+        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ " + DSMC_LABEL, marker="s")
         ax.set_ylabel(r"$\eta_1^*$, $N_1$")
         ax.set_title(r"(a) $\eta_1^*$ and $N_1$ ($\mu=2$)")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2b":
         _branch_plot(ax, th, th["M1_mu2"], "-", r"$M_1$ theory")
-        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ DSMC")
+        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ " + DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$M_1$")
         ax.set_title(r"(b) $M_1$ ($\mu=2$)")
@@ -221,7 +232,7 @@ def _panel(ax, name, th, pts):
 FIGURES = {"1a": "fig1a_gamma", "1b": "fig1b_chi", "2a": "fig2a_eta1_N1", "2b": "fig2b_M1"}
 
 
-def plot_figures(th, pts, out, *, dsmc_label="DSMC"):
+def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
     """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
     import matplotlib
 
@@ -273,12 +284,12 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
     if dsmc:
         pts = run_dsmc_points(particles=particles, steps=steps, key=key, progress=progress)
         dsmc_settings = dict(source="run", particles=particles, steps=steps, key=key,
-                             runs=[list(r) for r in DSMC_RUNS])
-        label = f"DSMC ({particles} particles/species, {steps} steps)"
+                             runs=[list(r) for r in DSMC_RUNS], seconds=pts[0]["seconds"] if pts else 0.0)
+        label = f"{DSMC_LABEL}, {particles} particles/species, {steps} steps"
     else:
         pts, dsmc_settings = load_cached_points(cache)
         dsmc_settings = dict(dsmc_settings, source=str(cache))
-        label = "DSMC (cached data set)"
+        label = f"{DSMC_LABEL}, cached data set"
         _log(progress, f"[figures] DSMC: {len(pts)} cached points from {cache}")
     written = []
     write_theory_csv(th, out / "theory.csv")

@@ -1,35 +1,84 @@
 """Tests of the DSMC simulator (jaxcouette.dsmc).
 
-Reference numbers are hard-coded from THEORY.md (the package never reads the spec at run time):
+Most tests share one small ensemble run (module fixture ``ens``: one compiled program): member 0 is
+a Couette flow (α = α12 = 0.5, μ = 2, U_w = 4, L = 8), member 1 an elastic gas at rest between walls
+at T_w = 2 (α = α12 = 1, μ = 3) — the equilibrium check. Reference numbers hard-coded from
+THEORY.md (the package never reads the spec at run time):
 
-* §5.3 / §9.6, "gk", α = 0.5 (z = 0.25): uniform shear flow a_th = 0.765465545, P_yy/p = 0.8,
+* §5.3 / §10.2, "gk", α = 0.5 (z = 0.25): uniform shear flow a_th = 0.765465545, P_yy/p = 0.8,
   N = 0.6, η* = 0.64, M = 0;
-* §9.5, run B2 ("gk", α = α12 = 0.5, ω = 1, μ = 2, L = 8, U_w = 20 in simulation units): theory at
-  the measured a = 1.0614: γ = 0.0637, η* = 0.491, N = 0.801, M = 0.051, P_yy/p = 0.716,
-  κ* = 0.560, φ* = 1.03, χ = 1.631, η1* = 0.526, N1 = 0.975.
+* §9.5, run B2: the DSMC − theory offsets of the spec's 4×10⁴-particle validation run (used as the
+  systematic allowance of the B2 test; the theory itself is evaluated here, at the measured a).
 """
+import json
 import math
+import os
+import pathlib
+import signal
+import subprocess
 import sys
+import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxcouette as jc
 from jaxcouette import dsmc
-
-ENGINE = sys.modules["jaxcouette.dsmc.simulate"]
 
 A_TH = 0.765465545  # THEORY.md §10.2, gk alpha = 0.5
 USF_REF = {"a": A_TH, "Pyy": 0.8, "N": 0.6, "eta": 0.64}  # §5.3
-B2_THEORY = {"gamma": 0.0637, "eta": 0.491, "N": 0.801, "M": 0.051, "Pyy": 0.716, "kappa": 0.560,
-             "phi": 1.03, "chi": 1.631, "eta1": 0.526, "N1": 0.975}  # §9.5, theory at a = 1.0614
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+# the fixture ensemble (members: Couette, equilibrium at rest)
+ENS_KW = dict(alpha=[0.5, 1.0], wall_speed=[4.0, 0.0], wall_temperature=[1.0, 2.0], length=8.0,
+              particles=2000, cells=20, mass_ratio=[[2.0], [3.0]], alpha12=[[0.5], [1.0]])
+ENS_RUN = dict(key=7, steps=1100, transient=100, blocks=5)
 
 
-def tiny_scene(**kw):
-    args = dict(alpha=0.5, wall_speed=4.0, length=8.0, particles=4000, cells=20, mass_ratio=2.0)
-    args.update(kw)
-    return dsmc.couette_scene(**args)
+def ens_setup(**kw):
+    return dsmc.couette(**dict(ENS_KW, **kw))
+
+
+@pytest.fixture(scope="module")
+def ens():
+    scene, params = ens_setup()
+    return dsmc.simulate(scene, params, **ENS_RUN)
+
+
+@pytest.fixture(scope="module")
+def ens_m(ens):
+    return dsmc.measure(ens)
+
+
+def same_state(a, b):
+    a = a._replace(key=jax.random.key_data(a.key))
+    b = b._replace(key=jax.random.key_data(b.key))
+    return all(np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+
+
+def same_sums(r1, r2):
+    return r1.sums.keys() == r2.sums.keys() and all(np.array_equal(r1.sums[k], r2.sums[k]) for k in r1.sums)
+
+
+def child_env(**extra):
+    """Environment of a subprocess that shares this session's persistent compilation cache."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra)
+    cache = jax.config.jax_compilation_cache_dir
+    if cache:
+        env.update(JAX_COMPILATION_CACHE_DIR=str(cache), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    return env
+
+
+CHILD_PRELUDE = f"""
+import jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+from jaxcouette import dsmc
+scene, params = dsmc.couette(**{ENS_KW!r})
+"""
 
 
 # ------------------------------------------------------------------------------------------ input
@@ -46,34 +95,43 @@ def tiny_scene(**kw):
         (dict(cells=0), "cells"),
         (dict(dt=0.0), "dt"),
         (dict(model="nope"), "model"),
+        (dict(precision="float16"), "precision"),
+        (dict(wall_speed=[1.0, 2.0], length=[1.0, 2.0, 3.0]), "ensemble"),
     ],
 )
-def test_bad_scene_raises(kw, name):
+def test_bad_setup_raises(kw, name):
+    args = dict(alpha=0.5, wall_speed=4.0, length=8.0, particles=400, cells=20, mass_ratio=2.0)
     with pytest.raises(ValueError, match=name):
-        tiny_scene(**kw)
+        dsmc.couette(**dict(args, **kw))
 
 
 def test_bad_run_arguments_raise():
-    sc = tiny_scene()
-    with pytest.raises(ValueError, match="steps"):
-        dsmc.simulate(sc, key=0, steps=-1)
-    with pytest.raises(ValueError, match="transient"):
-        dsmc.simulate(sc, key=0, steps=10, transient=10)
-    with pytest.raises(ValueError, match="blocks"):
-        dsmc.simulate(sc, key=0, steps=10, blocks=0)
-    with pytest.raises(ValueError, match="sample"):
-        dsmc.Scene(boundary=dsmc.Walls(8.0, 1.0), gas=dsmc.Gas(100, 0.5), sample=("foo",))
-    with pytest.raises(ValueError, match="alpha"):
-        dsmc.run_couette(alpha=-0.1, wall_speed=1.0)
-    with pytest.raises(ValueError, match="particles"):
-        dsmc.run_couette(alpha=0.5, wall_speed=1.0, particles=0)
+    """Every bad argument raises ValueError naming it, before anything is compiled."""
+    scene, params = dsmc.couette(alpha=0.5, wall_speed=4.0, length=8.0, particles=400, mass_ratio=2.0)
+    with dsmc.CompileCounter() as cc:
+        for kw, name in ((dict(steps=-1), "steps"), (dict(steps=10, transient=10), "transient"),
+                         (dict(steps=10, blocks=0), "blocks"), (dict(steps=100, devices=0), "devices"),
+                         (dict(steps=100, tables=(1, 0)), "tables")):
+            with pytest.raises(ValueError, match=name):
+                dsmc.simulate(scene, params, key=0, **kw)
+        with pytest.raises(ValueError, match="sample"):
+            dsmc.Scene(particles=100, sample=("foo",))
+        with pytest.raises(ValueError, match="drag"):  # an inelastic gas in a scene without drag
+            dsmc.simulate(dsmc.Scene(particles=100, drag=False), params._replace(
+                alpha12=np.zeros(0), mass_ratio=np.zeros(0), size_ratio=np.zeros(0)), key=0, steps=10)
+        with pytest.raises(ValueError, match="mass_ratio"):
+            dsmc.simulate(scene, params._replace(mass_ratio=np.array([-2.0])), key=0, steps=100)
+        with pytest.raises(ValueError, match="alpha"):
+            dsmc.run_couette(alpha=-0.1, wall_speed=1.0)
+        with pytest.raises(ValueError, match="particles"):
+            dsmc.run_couette(alpha=0.5, wall_speed=1.0, particles=0)
+    assert cc.count == 0
 
 
 # ---------------------------------------------------------------- the scene pays only for its physics
-def _eqn_count(scene):
-    st = dsmc.init_state(scene, 0)
-    tabs = ENGINE._gen_tables(ENGINE._initial_budgets(scene), st.key, st.step, st.gas.v.dtype)
-    jaxpr = jax.make_jaxpr(lambda s, t: ENGINE._step(scene, t, s, True))(st, tabs)
+def _eqn_count(scene, params):
+    st = dsmc.init_state(scene, params, 0)
+    jaxpr = jax.make_jaxpr(lambda s: dsmc.single_step(scene, params, s, sample=True))(st)
 
     def count(j):
         n = 0
@@ -91,150 +149,312 @@ def _eqn_count(scene):
 
 
 def test_scene_only_pays_for_declared_physics():
-    full = tiny_scene()
-    no_imp = tiny_scene(mass_ratio=None)
-    elastic = tiny_scene(mass_ratio=None, alpha=1.0)
-    few = tiny_scene(mass_ratio=None, sample=("density", "velocity"))
-    assert dsmc.init_state(no_imp, 0).impurity is None
-    assert not elastic.has_gas_drag and no_imp.has_gas_drag
-    assert not tiny_scene(alpha=1.0, alpha12=1.0).has_impurity_drag
-    assert len(few.sample_columns) == 4 and len(full.sample_columns) == 13
-    n_full, n_noimp, n_el, n_few = map(_eqn_count, (full, no_imp, elastic, few))
+    kw = dict(alpha=0.5, wall_speed=4.0, length=8.0, particles=400, cells=20)
+    full = dsmc.couette(**kw, mass_ratio=2.0)
+    two = dsmc.couette(**kw, mass_ratio=(2.0, 0.5))
+    no_imp = dsmc.couette(**kw)
+    elastic = dsmc.couette(**dict(kw, alpha=1.0))
+    few = dsmc.couette(**kw, sample=("density", "velocity"))
+    assert dsmc.init_state(*no_imp, 0).impurities == ()
+    assert not elastic[0].drag and no_imp[0].drag
+    assert not dsmc.couette(**dict(kw, alpha=1.0), mass_ratio=2.0)[0].drag  # gk: alpha12 = 1 has no drag
+    assert len(few[0].sample_columns) == 4 and len(full[0].sample_columns) == 13
+    assert two[0].species == ("gas", "impurity0", "impurity1")
+    n_full, n_two, n_noimp, n_el, n_few = (_eqn_count(*s) for s in (full, two, no_imp, elastic, few))
     assert n_full > 1.5 * n_noimp
+    assert n_two - n_full == pytest.approx(n_full - n_noimp, rel=0.1)  # each tracer costs the same
     assert n_el < n_noimp
     assert n_few < n_noimp
 
 
+# --------------------------------------------------------------------- one program for all values
+def test_new_physical_values_do_not_compile(ens):
+    """Wall speed, restitution, mass ratio, length are data: a run with other values of the same
+    scene reuses the compiled program (ensemble size and event-table sizes equal)."""
+    scene, params = ens_setup()
+    other = params._replace(wall_speed=np.array([4.5, 0.0]), alpha=np.array([0.6, 1.0]),
+                            mass_ratio=np.array([[2.5], [3.0]]), length=np.array([8.2, 8.0]))
+    with dsmc.CompileCounter() as cc:
+        r = dsmc.simulate(scene, other, key=3, steps=200, transient=100, blocks=2, tables=ens.budgets)
+    assert cc.count == 0, cc.count
+    assert r.sums["gas"].shape[:2] == (2, 2)
+
+
 # ------------------------------------------------------------------------ reproducibility and I/O
-def test_same_key_bit_identical_and_save_load(tmp_path):
-    sc = tiny_scene()
-    r1 = dsmc.simulate(sc, key=7, steps=60, transient=20, blocks=2)
-    r2 = dsmc.simulate(sc, key=jax.random.key(7), steps=60, transient=20, blocks=2)
-    r3 = dsmc.simulate(sc, key=8, steps=60, transient=20, blocks=2)
-    for sp in ("gas", "impurity"):
-        np.testing.assert_array_equal(r1.sums[sp], r2.sums[sp])
-        assert not np.array_equal(r1.sums[sp], r3.sums[sp])
-    np.testing.assert_array_equal(np.asarray(r1.state.gas.v), np.asarray(r2.state.gas.v))
+def test_same_key_bit_identical_and_save_load(ens, ens_m, tmp_path):
+    scene, params = ens_setup()
+    r2 = dsmc.simulate(scene, params, **ENS_RUN)
+    r3 = dsmc.simulate(scene, params, **dict(ENS_RUN, key=8))
+    assert same_sums(ens, r2) and same_state(ens.state, r2.state)
+    assert not np.array_equal(ens.sums["gas"], r3.sums["gas"])
     path = tmp_path / "run.npz"
-    r1.save(path)
+    ens.save(path)
     back = dsmc.load_result(path)
-    assert back.scene == sc
-    np.testing.assert_array_equal(back.sums["gas"], r1.sums["gas"])
-    assert back.metadata()["versions"]["jax"] == jax.__version__
-    m1, m2 = dsmc.measure(r1), dsmc.measure(back)
-    assert m1["a"] == m2["a"]
+    assert back.scene == scene and same_sums(ens, back)
+    np.testing.assert_array_equal(back.params.wall_speed, params.wall_speed)
+    meta = back.metadata
+    assert meta["versions"]["jax"] == jax.__version__ and meta["settings"]["steps"] == ENS_RUN["steps"]
+    m2 = dsmc.measure(back)
+    np.testing.assert_array_equal(m2.a, ens_m.a)
 
 
-def test_split_run_equals_single_run():
-    """Random numbers depend only on (key, step): chunking does not change the trajectory."""
-    sc = tiny_scene(mass_ratio=None)
-    a = dsmc.simulate(sc, key=3, steps=40, transient=20, blocks=1, chunk_steps=7)
-    b = dsmc.simulate(sc, key=3, steps=40, transient=20, blocks=1, chunk_steps=1000)
-    np.testing.assert_array_equal(a.sums["gas"], b.sums["gas"])
+@pytest.mark.slow
+def test_member_alone_equals_ensemble_member(ens):
+    """A member run on its own with its member key is bit for bit the ensemble member (another
+    compiled program: ensemble size 1)."""
+    scene, params = ens_setup()
+    one = dsmc.simulate(scene, params.member(0), **dict(ENS_RUN, key=dsmc.member_keys(7, 2)[0]))
+    assert all(np.array_equal(ens.sums[k][0], one.sums[k]) for k in one.sums)
+
+
+def test_chunking_and_table_sizes_do_not_change_results(ens):
+    """Random numbers depend only on (key, step, species, event, row) and the block accumulators
+    travel inside the compiled program: chunking, continuing from a state, and event-table sizes
+    (an overflow is redone with a larger table) change no bit. The negative control restarts the
+    step counter at a chunk boundary — what a chunk-local RNG (fold_in of the loop index) does —
+    and the comparison does catch it."""
+    scene, params = ens_setup()
+    fine = dsmc.simulate(scene, params, **ENS_RUN, chunk_steps=7)  # 1-group chunks: ~200 calls
+    assert same_sums(ens, fine) and same_state(ens.state, fine.state)
+    # two segments (the trajectory does not depend on the sampling schedule either)
+    seg = dict(key=7, steps=550, transient=50, blocks=5)
+    s1 = dsmc.simulate(scene, params, **seg)
+    s2 = dsmc.simulate(scene, params, **seg, state=s1.state)
+    assert same_state(ens.state, s2.state)
+    bad = dsmc.simulate(scene, params, **seg, state=s1.state._replace(step=s1.state.step * 0))
+    assert not same_state(ens.state, bad.state)
+    # tables far too small: overflows in the first chunks, redone with grown tables
+    tiny = dsmc.simulate(scene, params, **seg, tables=(8, 1))
+    assert tiny.budgets[0] > 8 and same_sums(s1, tiny) and same_state(s1.state, tiny.state)
+
+
+# ----------------------------------------------------------------------- devices and checkpoints
+def test_sharded_ensemble_equals_single_device(ens, tmp_path):
+    """Two forced host devices, one member each (shard_map): the trajectories are bitwise those of
+    the one-device run; the sampled sums agree to rounding (XLA partitions their reductions
+    differently, measured ≤ 3e-16 relative)."""
+    out = tmp_path / "sharded.npz"
+    code = CHILD_PRELUDE + f"""
+assert len(jax.devices()) == 2
+r = dsmc.simulate(scene, params, devices=2, **{ENS_RUN!r})
+sp = r.state.species
+np.savez({str(out)!r}, **{{f"sums_{{k}}": v for k, v in r.sums.items()}},
+         **{{f"s{{i}}_{{f}}": np.asarray(getattr(s, f)) for i, s in enumerate(sp) for f in ("y", "v", "aux")}},
+         devices=r.devices)
+"""
+    env = child_env(XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
+    with np.load(out) as f:
+        assert int(f["devices"]) == 2
+        for i, s in enumerate(ens.state.species):
+            for fld in ("y", "v", "aux"):
+                np.testing.assert_array_equal(f[f"s{i}_{fld}"], np.asarray(getattr(s, fld)))
+        for k, v in ens.sums.items():
+            np.testing.assert_allclose(f[f"sums_{k}"], v, rtol=1e-13, atol=1e-13 * np.abs(v).max())
+
+
+def test_checkpoint_kill_and_resume(ens, tmp_path):
+    """A run killed with SIGKILL (no clean-up) after it wrote a restart file resumes to the same
+    bits as the run that was never interrupted: block sums and final particle state."""
+    ck = tmp_path / "run.ckpt.npz"
+    steps = 3000
+    run = dict(key=7, steps=steps, transient=500, blocks=5, chunk_steps=250)
+    code = CHILD_PRELUDE + f"""
+dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progress=False, **{run!r})
+"""
+    child = subprocess.Popen([sys.executable, "-c", code], env=child_env())
+    try:
+        deadline = time.time() + 240
+        pos = 0
+        while time.time() < deadline and child.poll() is None:
+            if ck.exists():
+                pos = dsmc.load_checkpoint(ck).position
+                if pos >= 750:
+                    break
+            time.sleep(0.02)
+        alive = child.poll() is None
+        child.send_signal(signal.SIGKILL)
+        child.wait(30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert alive and child.returncode == -signal.SIGKILL, "the child finished before it was killed"
+    info = dsmc.load_checkpoint(ck)
+    assert 750 <= info.position < steps and info.scene == ens.scene
+    assert info.metadata["versions"]["jax"] == jax.__version__
+    resumed = dsmc.resume(ck, progress=False)
+    assert resumed.metadata["resumed_from"]["position"] == info.position
+    scene, params = ens_setup()
+    straight = dsmc.simulate(scene, params, **run)
+    assert same_sums(straight, resumed) and same_state(straight.state, resumed.state)
+    assert not ck.exists()  # a completed run removes its restart file
+
+
+# ---------------------------------------------------------------------------- float32 particles
+def test_float32_state_is_opt_in_per_run(ens_m):
+    scene, params = ens_setup(precision="float32")
+    x64 = jax.config.jax_enable_x64
+    r = dsmc.simulate(scene, params, key=11, steps=600, transient=100, blocks=5)
+    assert jax.config.jax_enable_x64 == x64 and jnp.zeros(()).dtype == jnp.float64  # nothing global
+    assert r.state.gas.v.dtype == jnp.float32 and r.state.gas.y.dtype == jnp.float32
+    assert all(v.dtype == np.float64 for v in r.sums.values())
+    m = dsmc.measure(r)
+    # another trajectory of the same ensemble: statistically equal to the float64 fixture
+    # (5 combined jackknife standard errors; float32 rounding, 1e-7, is far below the noise)
+    for k in ("a", "eta", "chi"):
+        d = np.abs(np.asarray(getattr(m, k)) - np.asarray(getattr(ens_m, k)))[0]
+        s = np.hypot(np.asarray(getattr(m, k + "_err")), np.asarray(getattr(ens_m, k + "_err")))[0]
+        assert np.all(d < 5 * s), (k, d, s)
 
 
 # ------------------------------------------------------------------------------- physics units
-def test_equilibrium_at_rest():
-    """Still walls, elastic gas: uniform density, T = T_w, no flow, isotropic pressure.
+# Standard deviations of 1000-step averages of the equilibrium member (the fixture's sampled window),
+# measured over 80 windows of a 8.1×10⁴-step run by benchmarks/dsmc_equilibrium_noise.py (key 1;
+# correlation times 100–1150 steps, so block errors of a 1000-step run would understate the global
+# modes): n_residual = rms over cells of n − its linear tilt.
+EQUILIBRIUM_SIGMA = {"n_residual": 0.0295, "tilt": 0.0121, "T": 0.0466, "T1": 0.0432, "ux": 0.0911,
+                     "uy": 0.0155, "N": 0.0179, "M": 0.0172, "Pyy": 0.0101, "N1": 0.0152, "M1": 0.0170,
+                     "Pyy1": 0.0082, "chi": 0.0180, "q": 0.0114}
 
-    The BGK step conserves energy only on average, so the total energy random-walks and is pulled
-    back only by the walls: cell temperatures fluctuate by a few per cent on short runs."""
-    sc = dsmc.couette_scene(alpha=1.0, wall_speed=0.0, length=6.0, particles=20000, cells=10,
-                            wall_temperature=2.0, mass_ratio=3.0)
-    r = dsmc.simulate(sc, key=1, steps=600, transient=100, blocks=5)
-    g = dsmc.profiles(r, "gas")
-    i = dsmc.profiles(r, "impurity")
-    np.testing.assert_allclose(g["n"], 1.0, atol=0.03)
-    np.testing.assert_allclose(g["T"], 2.0, rtol=0.06)
-    assert abs(np.mean(g["T"]) / 2.0 - 1) < 0.03
-    np.testing.assert_allclose(i["T"], 2.0, rtol=0.08)
-    np.testing.assert_allclose(g["u"], 0.0, atol=0.12)
-    for k in range(3):
-        np.testing.assert_allclose(g["P"][:, k, k], 2.0, rtol=0.08)
-    np.testing.assert_allclose(g["q"], 0.0, atol=0.1)
+
+def test_equilibrium_at_rest(ens, ens_m):
+    """Member 1: elastic gas + impurity (μ = 3) at rest between walls at T_w = 2: uniform density,
+    T = T1 = T_w, no flow, isotropic pressure, no heat flux, χ = 1.
+
+    The BGK step conserves energy and momentum only on average, so the gas temperature, its mean
+    velocity and the density tilt random-walk and only the walls pull them back (1/e times of
+    850–1150 steps, longer than the whole sampled window): jackknife block errors cannot see
+    those modes. The tolerance of every check is 5 standard deviations of a 1000-step average
+    measured in a long calibration run (EQUILIBRIUM_SIGMA) — e.g. 23 % for the mean temperature,
+    which still rejects a wall emitting at the wrong temperature by a factor √2.
+    """
+    sig = EQUILIBRIUM_SIGMA
+    assert ens.samples_per_block * ens.blocks * ens.scene.sample_every == 1000
+    g = dsmc.profiles(ens, "gas", member=1)
+    i = dsmc.profiles(ens, "impurity0", member=1)
+    m = ens_m.member(1)
+    n = g["n"]
+    assert np.mean(n) == pytest.approx(1.0, abs=1e-12)  # exactly: all particles are in the channel
+    tilt, icpt = np.polyfit(g["y"], n, 1)
+    assert abs(tilt) < 5 * sig["tilt"]
+    assert np.max(np.abs(n - (tilt * g["y"] + icpt))) < 5 * sig["n_residual"]
+    T_w = 2.0
+    checks = {"T": np.mean(g["T"]) / T_w - 1, "T1": np.mean(i["T"]) / T_w - 1, "ux": np.mean(g["u"][:, 0]),
+              "uy": np.mean(g["u"][:, 1]), "q": np.mean(g["q"][:, 1] / (n * g["T"] ** 1.5)),
+              "chi": float(m.chi[0]) - 1, "Pyy": float(m.Pyy) - 1, "Pyy1": float(m.Pyy1[0]) - 1,
+              "N": float(m.N), "M": float(m.M), "N1": float(m.N1[0]), "M1": float(m.M1[0])}
+    for k, dev in checks.items():
+        assert abs(dev) < 5 * sig[k], (k, dev, sig[k])
 
 
 def test_relaxation_conserves_on_average_and_drag_cools():
-    """One collision stage in a homogeneous box: momentum and energy are conserved on average by
-    the BGK step (no fix-up), and the drag multiplies the peculiar energy by exp(-zeta dt)."""
-    N = 200_000
-    sc = dsmc.usf_scene(alpha=1.0, shear_rate=0.0, particles=N, dt=0.05)
-    st = dsmc.init_state(sc, 0)
-    # an anisotropic state: stretch v_x
-    st = st._replace(gas=st.gas._replace(v=st.gas.v * jnp.array([1.5, 1.0, 0.7])))
-    tabs = ENGINE._gen_tables((N, 1, 1, 1), st.key, st.step, st.gas.v.dtype)
-    new, _, cnt = ENGINE._step(sc, tabs, st, False)
+    """One collision stage in a homogeneous box: momentum and energy are conserved by the BGK step
+    (Lees–Edwards: exactly; walls: on average, no fix-up), and the drag multiplies the peculiar
+    energy by exp(-zeta dt). Tolerances: the energy change of the relaxation is a sum of ~N ν dt
+    independent replacements, each with variance 3T² (two independent kinetic energies), hence
+    σ(ΔE)/E = (3 N ν dt)^½ / (3N/2) — 4 of those; momentum per component: σ = (2 T N ν dt)^½/N."""
+    N = 50_000
+    scene, params = dsmc.usf(alpha=1.0, shear_rate=0.0, particles=N, dt=0.05)
+    st = dsmc.init_state(scene, params, 0)
+    st = st._replace(species=(st.gas._replace(v=st.gas.v * jnp.array([1.5, 1.0, 0.7])),))
+    new, _, cnt = dsmc.single_step(scene, params, st)
     v0, v1 = np.asarray(st.gas.v), np.asarray(new.gas.v)
-    assert 0.03 * N < cnt[0] < 0.07 * N  # 1 - exp(-nu dt) with nu = T^(1/2) ~ 1.07
+    nudt = 0.05 * math.sqrt(np.mean(np.sum((v0 - v0.mean(0)) ** 2, 1)) / 3)  # nu = T^(1/2), n = 1
+    p = 1 - math.exp(-nudt)
+    assert abs(int(cnt[0, 0]) - N * p) < 5 * math.sqrt(N * p)  # binomial number of replacements
     np.testing.assert_allclose(np.sum(v1 ** 2), np.sum(v0 ** 2), rtol=1e-12)  # LE box: exact
-    # anisotropy relaxes by the fraction replaced
-    assert np.var(v1[:, 0]) < np.var(v0[:, 0])
-    # cell-level (walls) version: conservation only on average
-    scw = dsmc.couette_scene(alpha=0.5, wall_speed=0.0, length=1e6, particles=N, cells=1, dt=0.05)
-    st = dsmc.init_state(scw, 0)
-    st = st._replace(gas=st.gas._replace(y=st.gas.y * 0.0))
-    tabs = ENGINE._gen_tables((N, 1, 1, 1), st.key, st.step, st.gas.v.dtype)
-    new, _, cnt = ENGINE._step(scw, tabs, st, False)
-    # undo the streaming (no wall is reached: length is huge); velocities are post-collision
+    assert np.var(v1[:, 0]) < np.var(v0[:, 0])  # anisotropy relaxes
+    # cell-level (walls) version: a huge single cell, no wall reached within the step
+    scw, pw = dsmc.couette(alpha=0.5, wall_speed=0.0, length=1e6, particles=N, cells=1, dt=0.05)
+    st = dsmc.init_state(scw, pw, 0)
+    st = st._replace(species=(st.gas._replace(y=st.gas.y * 0.0),))
+    new, _, cnt = dsmc.single_step(scw, pw, st)
     v0, v1 = np.asarray(st.gas.v), np.asarray(new.gas.v)
     T0 = np.mean(np.sum((v0 - v0.mean(0)) ** 2, 1)) / 3
-    nu = 1e6 / N / (1e6) * N * math.sqrt(T0)  # density 1 in the single cell
-    zeta = 0.25 * nu
+    nudt = 0.05 * math.sqrt(T0)  # density 1 in the single cell
     E0 = np.sum((v0 - v0.mean(0)) ** 2)
     E1 = np.sum((v1 - v1.mean(0)) ** 2)
-    assert abs(E1 / E0 - math.exp(-zeta * 0.05)) < 3 * math.sqrt(2 / (3 * N)) * 0.3 + 1e-3
-    np.testing.assert_allclose(v1.mean(0), v0.mean(0), atol=3 * math.sqrt(0.3 * T0 / N))
+    sig_E = math.sqrt(3 * N * nudt) / (1.5 * N)
+    assert abs(E1 / E0 - math.exp(-0.25 * nudt)) < 4 * sig_E
+    np.testing.assert_allclose(v1.mean(0), v0.mean(0), atol=4 * math.sqrt(2 * T0 * N * nudt) / N)
 
 
 def test_run_couette_units():
     """length is in wall mean free paths (L_sim = length·√2); dt in 1/nu_w; only U_w/T_w^½ matters:
-    scaling T_w by 4 and U_w by 2 gives the same reduced results (exactly: powers of two)."""
-    kw = dict(alpha=0.5, length=5.0, particles=3000, steps=300, cells=20, blocks=3, key=2)
-    r1 = dsmc.run_couette(wall_speed=4.0, wall_temperature=1.0, **kw)
-    r4 = dsmc.run_couette(wall_speed=8.0, wall_temperature=4.0, **kw)
-    assert r1["L_sim"] == pytest.approx(5.0 * math.sqrt(2.0))
-    assert r1["dt_sim"] == pytest.approx(0.01) and r4["dt_sim"] == pytest.approx(0.005)
-    for k in ("a", "gamma", "eta", "N", "M", "Pyy"):
-        assert r4[k] == pytest.approx(r1[k], rel=1e-9, abs=1e-12), k
-    assert set(["a_err", "gamma_err", "eta_err", "N_err", "M_err", "kappa_err", "phi_err"]) <= set(r1)
-    assert "chi" not in r1
+    scaling T_w by 4 and U_w by 2 (members of one ensemble, same key) gives the same reduced
+    results (exactly: powers of two)."""
+    key = jnp.stack([jax.random.key(2), jax.random.key(2)])
+    m = dsmc.run_couette(alpha=0.5, wall_speed=[4.0, 8.0], wall_temperature=[1.0, 4.0],
+                         length=8.0 / math.sqrt(2.0), particles=2000, cells=20, mass_ratio=2.0,
+                         steps=300, blocks=3, key=key)
+    np.testing.assert_allclose(m.params.length, 8.0)
+    np.testing.assert_allclose(m.params.dt, [0.01, 0.005])
+    for k in ("a", "gamma", "eta", "N", "M", "Pyy", "chi", "eta1"):
+        v = np.asarray(getattr(m, k))
+        assert v[1] == pytest.approx(v[0], rel=1e-9, abs=1e-12), k
     assert dsmc.MEAN_FREE_PATH == pytest.approx(math.sqrt(2.0))
 
 
+def test_measurement_is_the_theory_dialect(ens, ens_m):
+    """Field names are those of GasSolution / ImpuritySolution (+ _err); the pytree carries what a
+    fit needs (a, γ, χ with errors, a–γ and a–χ jackknife covariances, the run's parameters)."""
+    m = ens_m
+    gas_names = set(jc.GasSolution._fields) & set(dsmc.GAS_FIELDS)
+    assert gas_names == set(dsmc.GAS_FIELDS)
+    assert set(dsmc.IMPURITY_FIELDS) <= set(jc.ImpuritySolution._fields)
+    assert m.a.shape == (2,) and m.chi.shape == (2, 1) and m.cov_a_chi.shape == (2, 1)
+    assert m.replicates["chi"].shape == (2, ENS_RUN["blocks"], 1)
+    np.testing.assert_allclose(m.covariance("a", "gamma"), m.cov_a_gamma)
+    assert np.all(np.abs(m.cov_a_gamma) <= m.a_err * m.gamma_err * (1 + 1e-12))  # Cauchy–Schwarz
+    np.testing.assert_allclose(m.covariance("a", "a"), m.a_err ** 2)
+    leaves = jax.tree_util.tree_leaves(m)
+    assert all(isinstance(x, np.ndarray) for x in leaves)
+    one = m.member(0)
+    assert one.a.shape == () and one.scene == ens.scene and one.params.mass_ratio.shape == (1,)
+    json.dumps(m.to_dict())
+    assert m.rows()[0]["chi"] == pytest.approx(float(m.chi[0, 0]))
+
+
 def test_lees_edwards_usf_reproduces_threshold_rheology():
-    """Homogeneous Lees–Edwards USF, gk, alpha = 0.5: a_th and the USF rheology within 2 %
-    (THEORY.md §5.3, §9.6)."""
-    r = dsmc.run_usf(alpha=0.5, particles=20_000, steps=3000, dt=0.02, key=11, blocks=10)
+    """Homogeneous Lees–Edwards USF, gk, alpha = 0.5 (THEORY.md §5.3, §9.6). Tolerance: 5 jackknife
+    errors plus 0.5 % for the O(Δt²) splitting error at ν Δt = 0.02 (the spec's own 4×10⁴-particle
+    USF check agrees with the theory to 0.07 % (a), 0.8 % (N), 0.6 % (η*))."""
+    m = dsmc.run_usf(alpha=0.5, particles=5000, steps=2000, dt=0.02, key=11, blocks=10)
     for k, ref in USF_REF.items():
-        assert abs(r[k] / ref - 1) < 0.02, (k, r[k], ref)
-    assert abs(r["M"]) < 0.01
+        v, e = float(getattr(m, k)), float(getattr(m, k + "_err"))
+        assert abs(v - ref) < 5 * e + 0.005 * ref, (k, v, e, ref)
+    assert abs(float(m.M)) < 5 * float(m.M_err) + 0.005
 
 
 # --------------------------------------------------------------------------------- slow validation
 @pytest.mark.slow
 def test_usf_relaxes_to_threshold_from_a_sheared_start():
-    """Starting at a = 1.0 (hotter steady state), T evolves until a -> a_th."""
-    r = dsmc.run_usf(alpha=0.5, shear_rate=1.0, particles=20_000, steps=8000, transient=4000,
+    """Starting at a = 1.0 (hotter steady state), T evolves until a -> a_th (5 jackknife errors +
+    0.5 % for the time step, as above)."""
+    m = dsmc.run_usf(alpha=0.5, shear_rate=1.0, particles=20_000, steps=8000, transient=4000,
                      dt=0.02, key=5)
-    assert abs(r["a"] / A_TH - 1) < 0.01
-    assert abs(r["N"] / 0.6 - 1) < 0.02
+    assert abs(float(m.a) - A_TH) < 5 * float(m.a_err) + 0.005 * A_TH
+    assert abs(float(m.N) - 0.6) < 5 * float(m.N_err) + 0.005 * 0.6
+
+
+# DSMC − theory of the spec's B2 validation run (THEORY.md §9.5; 4×10⁴ particles per species,
+# 4×10⁴ steps): the size of the finite-N/Δt/cell and Knudsen effects on these quantities.
+B2_SPEC_OFFSET = {"gamma": 0.0010, "eta": 0.007, "N": 0.011, "M": 0.001, "Pyy": 0.004,
+                  "kappa": 0.009, "phi": 0.03, "chi": 0.011, "eta1": 0.007, "N1": 0.014, "M1": 0.003}
 
 
 @pytest.mark.slow
 def test_couette_b2_agrees_with_theory():
-    """Couette, gk, alpha = alpha12 = 0.5, mu = 2, L = 8, U_w = 20 (run B2 of THEORY.md §9.5) at
-    reduced size: gamma, eta*, N, chi agree with theory within 3 % (or 3 sigma)."""
-    r = dsmc.run_couette(alpha=0.5, wall_speed=20.0, length=8.0 / math.sqrt(2.0), particles=20_000,
+    """Couette, gk, α = α12 = 0.5, μ = 2, L = 8, U_w = 20 (run B2 of THEORY.md §9.5) at reduced
+    size, against the theory evaluated here at the measured a (solve_gas / solve_impurity).
+    Tolerance per quantity: 4 jackknife errors of (DSMC − theory at the measured a) — which carry
+    the error of a and its correlation with the quantity — plus the DSMC − theory offset of the
+    spec's own B2 run (B2_SPEC_OFFSET)."""
+    m = dsmc.run_couette(alpha=0.5, wall_speed=20.0, length=8.0 / math.sqrt(2.0), particles=20_000,
                          steps=10_000, mass_ratio=2.0, key=3)
-    # the measured a should be near B2's 1.0614; the theory values are at that a
-    assert abs(r["a"] - 1.0614) < 0.015
-    # correct the reference to the measured a with the local slopes of the theory (§10.3/§10.5)
-    da = r["a"] - 1.0614
-    slopes = {"gamma": 0.33, "eta": -0.37, "N": 0.62, "chi": 0.19}  # d(quantity)/da near a = 1.06
-    for k in ("gamma", "eta", "N", "chi"):
-        ref = B2_THEORY[k] + slopes[k] * da
-        tol = max(0.03 * abs(ref), 3 * r[k + "_err"])
-        assert abs(r[k] - ref) < tol, (k, r[k], ref, r[k + "_err"])
-    for k in ("M", "Pyy", "kappa", "phi", "eta1", "N1"):
-        assert abs(r[k] / B2_THEORY[k] - 1) < 0.1, (k, r[k])
-    assert r["p_spread"] < 0.03
+    assert abs(float(m.a) - 1.0614) < 4 * float(m.a_err) + 0.005  # the spec's B2 a, 0.5 % Knudsen
+    c = dsmc.compare_with_theory(m)
+    for k, off in B2_SPEC_OFFSET.items():
+        d, e = float(np.ravel(c.difference[k])[0]), float(np.ravel(c.difference_err[k])[0])
+        assert abs(d) < 4 * e + off, (k, float(np.ravel(c.measured[k])[0]), float(np.ravel(c.theory[k])[0]), e)
+    assert float(m.p_spread) < 0.03

@@ -1,17 +1,16 @@
 r"""Measurement of the bulk quantities from sampled DSMC profiles (THEORY.md §9.3).
 
 From the time-averaged raw moments :math:`E_{i}, E_{ij}, E_{|v|^2 i}` of each cell (density
-normalised to mean gas density 1, :math:`m_2 = 1`):
+normalised to the species' mean density, :math:`m_2 = 1`):
 
 .. math::
 
     P_{ij} = m n (E_{ij} - u_iu_j),\qquad T = P_{kk}/(3n),\qquad
     q_i = \frac{mn}{2}\big[E_{|v|^2 i} - 2u_jE_{ij} - u_iE_{kk} + 2u_i|\mathbf u|^2\big].
 
-Couette (:func:`measure`): :math:`\nu_2 = n_2T_2^{1/2}` (c = 1), :math:`s(y) = \int_0^y\nu_2\,dy'`
-(trapezoid, s = 0 at mid-channel), bulk = the central ``bulk_fraction`` of the channel;
-least-squares fits :math:`u_x = u_0 + a s`, :math:`T_2 = c_0 + c_1 s + c_2 s^2`,
-:math:`\gamma = -c_2/m_2`;
+Couette: :math:`\nu_2 = n_2T_2^{1/2}` (c = 1), :math:`s(y) = \int_0^y\nu_2\,dy'` (trapezoid, s = 0 at
+mid-channel), bulk = the central ``bulk_fraction`` of the channel; least-squares fits
+:math:`u_x = u_0 + a s`, :math:`T_2 = c_0 + c_1 s + c_2 s^2`, :math:`\gamma = -c_2/m_2`;
 
 .. math::
 
@@ -22,36 +21,215 @@ least-squares fits :math:`u_x = u_0 + a s`, :math:`T_2 = c_0 + c_1 s + c_2 s^2`,
 with bulk averages of the tensor components and the heat-flux coefficients fitted (through the
 origin) of :math:`q` against :math:`(5p/2m)\partial_sT_2` over the bulk cells with
 :math:`|s| >` ``centre_exclusion`` · max|s| (the centre, where :math:`\partial_sT\to 0`, carries no
-signal). Impurity: :math:`\chi = T_1/T_2`, the same reductions with :math:`p_1 = n_1T_1`, :math:`m_1`
-and :math:`\partial_sT_2`. Error bars: delete-one-block jackknife over the time blocks.
+signal). Impurity j: :math:`\chi = \bar T_1/\bar T_2` (bulk means), the same reductions with
+:math:`p_1 = n_1T_1`, :math:`m_1` and :math:`\partial_sT_2`. Lees–Edwards: box-global moments
+relative to the imposed flow; :math:`a = \dot\gamma/(n T^{1/2})`, γ = 0, no heat flux.
 
-Lees–Edwards (:func:`measure`, dispatched): box-global moments relative to the imposed flow;
-:math:`a = \dot\gamma/(n T^{1/2})` with the time-averaged T, and the same tensor reductions.
+Error bars and covariances: delete-one-block jackknife over the time blocks. The result is a
+:class:`Measurement` pytree whose field names are those of :class:`jaxcouette.GasSolution` /
+:class:`jaxcouette.ImpuritySolution`, each with ``<name>_err``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 
-__all__ = ["cell_moments", "profiles", "measure", "jackknife"]
+from .._validate import scalar
 
-GAS_KEYS = ("a", "gamma", "eta", "N", "M", "Pyy", "kappa", "phi")
-IMPURITY_KEYS = ("chi", "eta1", "N1", "M1", "Pyy1", "kappa1", "phi1")
+__all__ = ["GAS_FIELDS", "IMPURITY_FIELDS", "Measurement", "RunInfo", "Jackknife", "TheoryComparison",
+           "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory"]
+
+GAS_FIELDS = ("a", "gamma", "eta", "N", "M", "Pyy", "kappa", "phi")
+IMPURITY_FIELDS = ("chi", "eta1", "N1", "M1", "Pyy1", "kappa1", "phi1")
+_COVARIANCES = ("cov_a_gamma", "cov_a_chi", "cov_gamma_chi")
+_GAS_CHECKS = ("p_spread",)
+_IMPURITY_CHECKS = ("du_max", "n_ratio_spread", "chi_spread")
 
 
-def cell_moments(S, columns, *, samples, particles, length, mass=1.0):
+class RunInfo(NamedTuple):
+    """How the measured run was made and reduced (static part of a :class:`Measurement`)."""
+
+    steps: int
+    transient: int
+    blocks: int
+    samples_per_block: int
+    bulk_fraction: float
+    centre_exclusion: float
+    wall_time: float
+    updates_per_s: float
+
+
+_VALUES = (tuple(f for k in GAS_FIELDS + IMPURITY_FIELDS for f in (k, k + "_err"))
+           + _COVARIANCES + _GAS_CHECKS + _IMPURITY_CHECKS)
+_DATA = _VALUES + ("replicates", "params")
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    r"""Bulk values of a DSMC run with jackknife errors (a pytree; one entry per ensemble member).
+
+    Gas fields (ensemble shape): ``a, gamma, eta, N, M, Pyy, kappa, phi``; impurity fields
+    (ensemble shape + ``(n_impurities,)``): ``chi, eta1, N1, M1, Pyy1, kappa1, phi1``; each with
+    ``<name>_err``. Jackknife covariances (what a fit with errors in a needs):
+    ``cov_a_gamma``, ``cov_a_chi``, ``cov_gamma_chi``. Checks (THEORY.md §9.3.4): ``p_spread``
+    (relative spread of p = nT over the bulk cells), ``du_max`` = max|u1 − u2|,
+    ``n_ratio_spread`` and ``chi_spread`` (relative spreads of n1/n2 and T1/T2 over the bulk).
+    ``replicates``: the delete-one-block estimates of every field (block axis after the ensemble
+    axes), for any other covariance (:meth:`covariance`). ``params``: the run's
+    :class:`~.params.Params`; static: ``scene`` and ``run`` (:class:`RunInfo`).
+    Lees–Edwards runs have γ = 0 (error 0) and NaN heat-flux fields.
+    """
+
+    a: Any
+    a_err: Any
+    gamma: Any
+    gamma_err: Any
+    eta: Any
+    eta_err: Any
+    N: Any
+    N_err: Any
+    M: Any
+    M_err: Any
+    Pyy: Any
+    Pyy_err: Any
+    kappa: Any
+    kappa_err: Any
+    phi: Any
+    phi_err: Any
+    chi: Any
+    chi_err: Any
+    eta1: Any
+    eta1_err: Any
+    N1: Any
+    N1_err: Any
+    M1: Any
+    M1_err: Any
+    Pyy1: Any
+    Pyy1_err: Any
+    kappa1: Any
+    kappa1_err: Any
+    phi1: Any
+    phi1_err: Any
+    cov_a_gamma: Any
+    cov_a_chi: Any
+    cov_gamma_chi: Any
+    p_spread: Any
+    du_max: Any
+    n_ratio_spread: Any
+    chi_spread: Any
+    replicates: Any
+    params: Any
+    scene: Any = None
+    run: Any = None
+
+    @property
+    def ensemble_shape(self) -> tuple:
+        return tuple(np.shape(self.a))
+
+    def covariance(self, x, y):
+        """Jackknife covariance of fields ``x`` and ``y`` from the block replicates."""
+        return _jk_covariance(self.replicates[x], self.replicates[y], len(self.ensemble_shape))
+
+    def member(self, i) -> "Measurement":
+        """Member ``i`` of an ensemble measurement."""
+        if not self.ensemble_shape:
+            raise ValueError("member() needs an ensemble measurement")
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[i], self)
+
+    def rows(self) -> list:
+        """Flat rows (one per member) for CSV/JSON: every field, impurity fields suffixed by the
+        species index when there is more than one impurity species, plus the parameters."""
+        ms = [self.member(i) for i in range(self.ensemble_shape[0])] if self.ensemble_shape else [self]
+        out = []
+        for m in ms:
+            T = np.shape(m.chi)[-1]
+            r = {}
+            for k in _VALUES:
+                v = np.asarray(getattr(m, k), dtype=float)
+                if v.ndim == 0:
+                    r[k] = float(v)
+                else:
+                    for j in range(T):
+                        r[k if T == 1 else f"{k}_{j}"] = float(v[j])
+            for k, v in m.params._asdict().items():
+                v = np.asarray(v, dtype=float)
+                if v.ndim == 0:
+                    r[k] = float(v)
+                else:
+                    for j in range(T):
+                        r[k if T == 1 else f"{k}_{j}"] = float(v[j])
+            out.append(r)
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-able: the fields (lists), the parameters, the scene and the run info."""
+        d = {k: np.asarray(getattr(self, k)).tolist() for k in _VALUES}
+        d["params"] = self.params.to_dict()
+        d["scene"] = None if self.scene is None else self.scene.to_dict()
+        d["run"] = None if self.run is None else self.run._asdict()
+        return d
+
+
+jax.tree_util.register_dataclass(Measurement, data_fields=list(_DATA), meta_fields=["scene", "run"])
+
+
+class Jackknife(NamedTuple):
+    """Delete-one-block jackknife: ``value`` (all blocks), ``error``, ``replicates`` (B, ...)
+    per key (see :func:`jackknife`)."""
+
+    value: dict
+    error: dict
+    replicates: dict
+
+    def covariance(self, x, y):
+        """Jackknife covariance of two estimates: (B-1)/B Σ (x_b − x̄)(y_b − ȳ)."""
+        return _jk_covariance(self.replicates[x], self.replicates[y], 0)
+
+
+def _jk_covariance(rx, ry, axis):
+    """(B-1)/B Σ_b (x_b − x̄)(y_b − ȳ) over the block ``axis``; a scalar estimate broadcasts
+    against per-species ones (trailing axis). NaN for fewer than 2 blocks."""
+    rx, ry = np.asarray(rx, dtype=float), np.asarray(ry, dtype=float)
+    nd = max(rx.ndim, ry.ndim)
+    rx = rx.reshape(rx.shape + (1,) * (nd - rx.ndim))
+    ry = ry.reshape(ry.shape + (1,) * (nd - ry.ndim))
+    B = rx.shape[axis]
+    dx = rx - rx.mean(axis=axis, keepdims=True)
+    dy = ry - ry.mean(axis=axis, keepdims=True)
+    return (B - 1) / B * np.sum(dx * dy, axis=axis) if B > 1 else np.nanmax(dx * np.nan, axis=axis)
+
+
+def jackknife(estimator, sums: dict) -> Jackknife:
+    """Delete-one-block jackknife of ``estimator(summed_sums, nblocks) -> dict``.
+
+    ``sums``: species -> (blocks, C, k). Values may be scalars or arrays (handled elementwise)."""
+    B = next(iter(sums.values())).shape[0]
+    tot = {k: v.sum(0) for k, v in sums.items()}
+    full = {k: np.asarray(v, dtype=float) for k, v in estimator(tot, B).items()}
+    if B < 2:
+        return Jackknife(full, {k: np.full(np.shape(v), np.nan) for k, v in full.items()},
+                         {k: np.asarray(v)[None] for k, v in full.items()})
+    reps = [estimator({k: tot[k] - sums[k][b] for k in sums}, B - 1) for b in range(B)]
+    rep = {k: np.stack([np.asarray(r[k], dtype=float) for r in reps]) for k in full}
+    err = {k: np.sqrt((B - 1) / B * np.sum((v - v.mean(0)) ** 2, axis=0)) for k, v in rep.items()}
+    return Jackknife(full, err, rep)
+
+
+def cell_moments(S, columns, *, samples, particles, mass=1.0):
     """Per-cell hydrodynamic fields from raw moment sums ``S`` (cells, columns).
 
-    Returns a dict with y-independent arrays: n, u (C,3), T, P (C,3,3), q (C,3) (NaN where a
-    moment was not sampled).
+    Returns a dict with arrays: n (relative to the mean density of the species), u (C,3), T,
+    P (C,3,3), q (C,3) (NaN where a moment was not sampled).
     """
     S = np.asarray(S, float)
     C = S.shape[0]
     col = {c: S[:, i] for i, c in enumerate(columns)}
     cnt = col["1"]
-    dy = length / C
-    n = cnt / samples * (length / particles) / dy
+    n = cnt / samples * C / particles
     w = np.where(cnt > 0, cnt, np.nan)
     nan = np.full(C, np.nan)
     u = np.stack([col.get(c, nan) / w for c in "xyz"], 1)
@@ -73,37 +251,41 @@ def cell_moments(S, columns, *, samples, particles, length, mass=1.0):
     return {"n": n, "u": u, "T": T, "P": P, "q": q}
 
 
-def _species_fields(result, species, sums, nblocks=None):
-    """Fields from (blocks, C, k) sums, or from (C, k) sums covering ``nblocks`` blocks."""
+def _fields(result, s, S, nblocks):
+    """Fields of species index ``s`` from (C, k) sums covering ``nblocks`` blocks."""
     sc = result.scene
-    if species == "gas":
-        N, m = sc.gas.particles, 1.0
-    else:
-        N, m = sc.impurity.particles, float(sc.impurity.mass_ratio)
-    if sums.ndim == 3:
-        nblocks, S = sums.shape[0], sums.sum(0)
-    else:
-        S = sums
+    m = 1.0 if s == 0 else float(np.asarray(result.params.mass_ratio)[s - 1])
     return cell_moments(S, result.columns, samples=result.samples_per_block * nblocks,
-                        particles=N, length=sc.boundary.length, mass=m)
-
-
-def profiles(result, species="gas"):
-    """Time-averaged cell profiles of one species, with the cell centres ``y`` and ``s(y)``."""
-    f = _species_fields(result, species, result.sums[species])
-    L = result.scene.boundary.length
-    C = f["n"].shape[0]
-    f["y"] = (np.arange(C) + 0.5) * (L / C) - L / 2
-    g = _species_fields(result, "gas", result.sums["gas"]) if species != "gas" else f
-    f["s"] = _scaled_coordinate(f["y"], g["n"], g["T"])
-    return f
+                        particles=sc.species_particles[s], mass=m)
 
 
 def _scaled_coordinate(y, n, T):
     nu = n * np.sqrt(np.maximum(T, 0.0))
     s = np.concatenate([[0.0], np.cumsum(0.5 * (nu[1:] + nu[:-1]) * np.diff(y))])
-    s0 = np.interp(0.0, y, s)
-    return s - s0
+    return s - np.interp(0.0, y, s)
+
+
+def _cell_centres(result):
+    L = float(result.params.length)
+    C = result.scene.ncells
+    return (np.arange(C) + 0.5) * (L / C) - L / 2
+
+
+def profiles(result, species="gas", *, member=None):
+    """Time-averaged cell profiles of one species (name or index) of a single run (or of ensemble
+    member ``member``), with the cell centres ``y`` and the scaled coordinate ``s(y)``."""
+    if result.ensemble_shape:
+        if member is None:
+            raise ValueError("profiles of an ensemble result need member=<index>")
+        result = result.member(member)
+    s = result.scene.species_index(species)
+    name = result.scene.species[s]
+    nb = result.sums[name].shape[0]
+    f = _fields(result, s, result.sums[name].sum(0), nb)
+    f["y"] = _cell_centres(result)
+    g = _fields(result, 0, result.sums["gas"].sum(0), nb) if s else f
+    f["s"] = _scaled_coordinate(f["y"], g["n"], g["T"])
+    return f
 
 
 def _fit_coef(gvals, qvals):
@@ -111,120 +293,175 @@ def _fit_coef(gvals, qvals):
     return np.sum(gvals * qvals) / den if den > 0 else np.nan
 
 
+def _spread(x):
+    return (np.max(x) - np.min(x)) / np.mean(x)
+
+
 def _estimate_couette(result, sums, nb, bulk_fraction, centre_exclusion):
     sc = result.scene
-    L = sc.boundary.length
-    g = _species_fields(result, "gas", sums["gas"], nb)
-    C = g["n"].shape[0]
-    y = (np.arange(C) + 0.5) * (L / C) - L / 2
+    L = float(result.params.length)
+    g = _fields(result, 0, sums["gas"], nb)
+    y = _cell_centres(result)
     s = _scaled_coordinate(y, g["n"], g["T"])
     bulk = np.abs(y) < bulk_fraction * L / 2
     sb = s[bulk]
-    ux = g["u"][bulk, 0]
-    a = np.polyfit(sb, ux, 1)[0]
-    c2, c1, c0 = np.polyfit(sb, g["T"][bulk], 2)
-    out = {"a": a, "gamma": -c2}
+    a = np.polyfit(sb, g["u"][bulk, 0], 1)[0]
+    c2, c1, _ = np.polyfit(sb, g["T"][bulk], 2)
     p = g["n"] * g["T"]
     pb = np.mean(p[bulk])
     P = g["P"][bulk]
-    out["eta"] = -np.mean(P[:, 0, 1]) / (pb * a)
-    out["N"] = np.mean(P[:, 0, 0] - P[:, 1, 1]) / pb
-    out["M"] = np.mean(P[:, 2, 2] - P[:, 1, 1]) / pb
-    out["Pyy"] = np.mean(P[:, 1, 1]) / pb
     dTds = c1 + 2 * c2 * s
     far = bulk & (np.abs(s) > centre_exclusion * np.max(np.abs(sb)))
     gq = 2.5 * p[far] * dTds[far]
-    out["kappa"] = -_fit_coef(gq, g["q"][far, 1])
-    out["phi"] = _fit_coef(gq, g["q"][far, 0])
-    out["p_spread"] = (np.max(p[bulk]) - np.min(p[bulk])) / pb
-    if "impurity" in sums:
-        mu = float(sc.impurity.mass_ratio)
-        f = _species_fields(result, "impurity", sums["impurity"], nb)
+    out = {"a": a, "gamma": -c2, "eta": -np.mean(P[:, 0, 1]) / (pb * a),
+           "N": np.mean(P[:, 0, 0] - P[:, 1, 1]) / pb, "M": np.mean(P[:, 2, 2] - P[:, 1, 1]) / pb,
+           "Pyy": np.mean(P[:, 1, 1]) / pb, "kappa": -_fit_coef(gq, g["q"][far, 1]),
+           "phi": _fit_coef(gq, g["q"][far, 0]), "p_spread": _spread(p[bulk])}
+    imp = {k: [] for k in IMPURITY_FIELDS + _IMPURITY_CHECKS}
+    for j in range(sc.n_impurities):
+        mu = float(np.asarray(result.params.mass_ratio)[j])
+        f = _fields(result, j + 1, sums[sc.species[j + 1]], nb)
         p1 = f["n"] * f["T"]
         p1b = np.mean(p1[bulk])
         P1 = f["P"][bulk]
-        out["chi"] = np.mean(f["T"][bulk]) / np.mean(g["T"][bulk])
-        out["eta1"] = -np.mean(P1[:, 0, 1]) / (p1b * a)
-        out["N1"] = np.mean(P1[:, 0, 0] - P1[:, 1, 1]) / p1b
-        out["M1"] = np.mean(P1[:, 2, 2] - P1[:, 1, 1]) / p1b
-        out["Pyy1"] = np.mean(P1[:, 1, 1]) / p1b
         gq1 = 2.5 * p1[far] / mu * dTds[far]
-        out["kappa1"] = -_fit_coef(gq1, f["q"][far, 1])
-        out["phi1"] = _fit_coef(gq1, f["q"][far, 0])
-        out["du_max"] = np.max(np.abs(f["u"][bulk, 0] - g["u"][bulk, 0]))
-        r = f["n"][bulk] / g["n"][bulk]
-        out["n_ratio_spread"] = (np.max(r) - np.min(r)) / np.mean(r)
+        imp["chi"].append(np.mean(f["T"][bulk]) / np.mean(g["T"][bulk]))
+        imp["eta1"].append(-np.mean(P1[:, 0, 1]) / (p1b * a))
+        imp["N1"].append(np.mean(P1[:, 0, 0] - P1[:, 1, 1]) / p1b)
+        imp["M1"].append(np.mean(P1[:, 2, 2] - P1[:, 1, 1]) / p1b)
+        imp["Pyy1"].append(np.mean(P1[:, 1, 1]) / p1b)
+        imp["kappa1"].append(-_fit_coef(gq1, f["q"][far, 1]))
+        imp["phi1"].append(_fit_coef(gq1, f["q"][far, 0]))
+        imp["du_max"].append(np.max(np.abs(f["u"][bulk, 0] - g["u"][bulk, 0])))
+        imp["n_ratio_spread"].append(_spread(f["n"][bulk] / g["n"][bulk]))
+        imp["chi_spread"].append(_spread(f["T"][bulk] / g["T"][bulk]))
+    out.update({k: np.asarray(v, dtype=float) for k, v in imp.items()})
     return out
 
 
 def _estimate_usf(result, sums, nb):
     sc = result.scene
-    g = _species_fields(result, "gas", sums["gas"], nb)
+    g = _fields(result, 0, sums["gas"], nb)
     n, T, P = g["n"][0], g["T"][0], g["P"][0]
     p = n * T
-    a = sc.boundary.shear_rate / (n * math.sqrt(T))
+    a = float(result.params.shear_rate) / (n * math.sqrt(T))
     out = {"a": a, "gamma": 0.0, "eta": -P[0, 1] / (p * a), "N": (P[0, 0] - P[1, 1]) / p,
-           "M": (P[2, 2] - P[1, 1]) / p, "Pyy": P[1, 1] / p, "T": T}
-    if "impurity" in sums:
-        f = _species_fields(result, "impurity", sums["impurity"], nb)
+           "M": (P[2, 2] - P[1, 1]) / p, "Pyy": P[1, 1] / p, "kappa": np.nan, "phi": np.nan,
+           "p_spread": 0.0}
+    imp = {k: [] for k in IMPURITY_FIELDS + _IMPURITY_CHECKS}
+    for j in range(sc.n_impurities):
+        f = _fields(result, j + 1, sums[sc.species[j + 1]], nb)
         P1 = f["P"][0]
         p1 = f["n"][0] * f["T"][0]
-        out.update({"chi": f["T"][0] / T, "eta1": -P1[0, 1] / (p1 * a), "N1": (P1[0, 0] - P1[1, 1]) / p1,
-                    "M1": (P1[2, 2] - P1[1, 1]) / p1, "Pyy1": P1[1, 1] / p1})
+        for k, v in (("chi", f["T"][0] / T), ("eta1", -P1[0, 1] / (p1 * a)),
+                     ("N1", (P1[0, 0] - P1[1, 1]) / p1), ("M1", (P1[2, 2] - P1[1, 1]) / p1),
+                     ("Pyy1", P1[1, 1] / p1), ("kappa1", np.nan), ("phi1", np.nan),
+                     ("du_max", abs(f["u"][0, 0] - g["u"][0, 0])), ("n_ratio_spread", 0.0),
+                     ("chi_spread", 0.0)):
+            imp[k].append(v)
+    out.update({k: np.asarray(v, dtype=float) for k, v in imp.items()})
     return out
 
 
-def jackknife(estimator, sums: dict):
-    """Delete-one-block jackknife of ``estimator(summed_sums, nblocks)``.
-
-    ``sums``: species -> (blocks, C, k). Returns (estimate on all blocks, standard errors) dicts.
-    """
-    B = next(iter(sums.values())).shape[0]
-    tot = {k: v.sum(0) for k, v in sums.items()}
-    full = estimator(tot, B)
-    if B < 2:
-        return full, {k: np.nan for k in full}
-    reps = []
-    for b in range(B):
-        reps.append(estimator({k: tot[k] - sums[k][b] for k in sums}, B - 1))
-    err = {}
-    for k in full:
-        vals = np.array([r[k] for r in reps], float)
-        err[k] = float(np.sqrt((B - 1) / B * np.sum((vals - vals.mean()) ** 2)))
-    return full, err
-
-
-def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2) -> dict:
-    """Bulk values and jackknife standard errors (keys ``name`` and ``name_err``).
-
-    Args:
-        result: a :class:`~jaxcouette.dsmc.SimulationResult`.
-        bulk_fraction: fraction of the channel (centred) used as the bulk (Couette only); the
-            Knudsen layers outside it are excluded. 0.5 = central half (THEORY.md §9.3, §9.5).
-        centre_exclusion: heat-flux fits use bulk cells with |s| > centre_exclusion · max|s|.
-
-    Returns:
-        dict with a, gamma, eta, N, M, Pyy, kappa, phi (gas) and, with an impurity, chi, eta1, N1,
-        M1, Pyy1, kappa1, phi1, each with ``_err``; Couette runs also report the diagnostics
-        p_spread (relative spread of p = n T in the bulk) and, with an impurity, du_max and
-        n_ratio_spread (THEORY.md §9.3.4). Lees–Edwards runs have no heat flux; gamma = 0.
-    """
-    if not 0.0 < bulk_fraction <= 1.0:
-        raise ValueError(f"bulk_fraction must lie in (0, 1], got {bulk_fraction!r}")
-    if not 0.0 <= centre_exclusion < 1.0:
-        raise ValueError(f"centre_exclusion must lie in [0, 1), got {centre_exclusion!r}")
+def _measure_one(result, bulk_fraction, centre_exclusion):
     sums = {k: np.asarray(v, float) for k, v in result.sums.items()}
-    need = {"1", "x", "y", "z", "xx", "yy", "zz", "xy"}
-    if not need <= set(result.columns):
-        raise ValueError("measure needs the scene to sample density, velocity, temperature and pressure")
     if result.scene.lees_edwards:
         est = lambda S, nb: _estimate_usf(result, S, nb)  # noqa: E731
     else:
         est = lambda S, nb: _estimate_couette(result, S, nb, bulk_fraction, centre_exclusion)  # noqa: E731
     with np.errstate(invalid="ignore", divide="ignore"):
-        full, err = jackknife(est, sums)
-    out = {}
-    for k, v in full.items():
-        out[k] = float(v)
-        out[k + "_err"] = err[k]
+        jk = jackknife(est, sums)
+        out = {}
+        for k in GAS_FIELDS + IMPURITY_FIELDS:
+            out[k] = jk.value[k]
+            out[k + "_err"] = jk.error[k]
+        out["cov_a_gamma"] = jk.covariance("a", "gamma")
+        out["cov_a_chi"] = jk.covariance("a", "chi")
+        out["cov_gamma_chi"] = jk.covariance("gamma", "chi")
+    for k in _GAS_CHECKS + _IMPURITY_CHECKS:
+        out[k] = jk.value[k]
+    out["replicates"] = {k: jk.replicates[k] for k in GAS_FIELDS + IMPURITY_FIELDS}
     return out
+
+
+def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2) -> Measurement:
+    """Bulk values, jackknife errors and covariances of a run or of every ensemble member.
+
+    Args:
+        result: a :class:`~jaxcouette.dsmc.SimulationResult`.
+        bulk_fraction: centred fraction of the channel used as the bulk (Couette); the Knudsen
+            layers outside it are excluded. 0.5 = central half (THEORY.md §9.3, §9.5).
+        centre_exclusion: heat-flux fits use bulk cells with |s| > centre_exclusion · max|s|.
+
+    Returns:
+        :class:`Measurement` (fields with the ensemble shape of the run).
+    """
+    scalar("bulk_fraction", bulk_fraction, 0.0, 1.0, lo_open=True)
+    scalar("centre_exclusion", centre_exclusion, 0.0, 1.0, hi_open=True)
+    need = {"1", "x", "y", "z", "xx", "yy", "zz", "xy"}
+    if not need <= set(result.columns):
+        raise ValueError("measure needs the scene to sample density, velocity, temperature and pressure")
+    rows = [_measure_one(r, bulk_fraction, centre_exclusion) for r in result.members()]
+    stack = (lambda xs: np.stack(xs)) if result.ensemble_shape else (lambda xs: xs[0])  # noqa: E731
+    vals = {k: np.asarray(stack([r[k] for r in rows]), dtype=float) for k in _VALUES}
+    vals["replicates"] = {k: np.asarray(stack([r["replicates"][k] for r in rows]), dtype=float)
+                          for k in GAS_FIELDS + IMPURITY_FIELDS}
+    run = RunInfo(result.steps, result.transient, result.blocks, result.samples_per_block,
+                  float(bulk_fraction), float(centre_exclusion), float(result.wall_time),
+                  float(result.particle_updates / max(result.wall_time, 1e-12)))
+    return Measurement(**vals, params=result.params, scene=result.scene, run=run)
+
+
+class TheoryComparison(NamedTuple):
+    """DSMC vs theory at the measured a (see :func:`compare_with_theory`): dicts keyed by field
+    name of the measured values, the theory values and the jackknife error of the difference."""
+
+    measured: dict
+    theory: dict
+    difference_err: dict
+
+    @property
+    def difference(self) -> dict:
+        return {k: self.measured[k] - self.theory[k] for k in self.theory}
+
+
+def compare_with_theory(m: Measurement, *, rule="default") -> TheoryComparison:
+    """The theory at the measured shear rate of each member (THEORY.md §9.3.6), and the error of
+    DSMC − theory.
+
+    The theory (``jaxcouette.solve_gas``; ``solve_impurity`` per impurity species, with the run's
+    α, α12, μ, ω and model) is evaluated at the measured a *and at every jackknife replicate's a*,
+    so ``difference_err`` is the jackknife error of θ_b − θ_th(a_b): it contains the uncertainty
+    of a and its correlation with θ. Points below the critical a_c of the theory are NaN."""
+    import jax.numpy as jnp
+
+    from ..gas import solve_gas
+    from ..impurity import solve_impurity
+
+    lead = len(m.ensemble_shape)
+    model = m.scene.model
+    reps = m.replicates
+    a_all = np.concatenate([np.asarray(m.a)[..., None], np.moveaxis(reps["a"], lead, -1)], axis=-1)
+    alpha = np.asarray(m.params.alpha)[..., None]
+    g = solve_gas(jnp.asarray(a_all), alpha=jnp.asarray(alpha), model=model, rule=rule, errors="nan")
+    th = {"gamma": np.asarray(g.gamma), **{k: np.asarray(getattr(g, k)) for k in GAS_FIELDS[2:]}}
+    T = np.shape(m.chi)[-1]
+    if T:
+        p = m.params
+        exp = lambda x: jnp.asarray(np.asarray(x)[..., None, :])  # noqa: E731  (ens, 1, T)
+        imp = solve_impurity(jnp.asarray(a_all)[..., None], alpha=jnp.asarray(alpha)[..., None],
+                             alpha12=exp(p.alpha12), mass_ratio=exp(p.mass_ratio),
+                             size_ratio=exp(p.size_ratio), model=model, rule=rule, errors="nan")
+        th.update({k: np.asarray(getattr(imp, k)) for k in IMPURITY_FIELDS})
+    measured, theory, err = {}, {}, {}
+    for k, v in th.items():
+        v = np.asarray(v, dtype=float)
+        if k in IMPURITY_FIELDS:  # (..., B+1, T): replicate axis before the species axis
+            full, rep = v[..., 0, :], np.moveaxis(v[..., 1:, :], -2, lead)
+        else:
+            full, rep = v[..., 0], np.moveaxis(v[..., 1:], -1, lead)
+        resid = np.asarray(reps[k]) - rep
+        B = resid.shape[lead]
+        measured[k], theory[k] = np.asarray(getattr(m, k), dtype=float), full
+        err[k] = np.sqrt((B - 1) / B * np.sum((resid - resid.mean(axis=lead, keepdims=True)) ** 2, axis=lead))
+    return TheoryComparison(measured, theory, err)

@@ -1,0 +1,171 @@
+r"""The physical values of a DSMC run: a pytree of float64 arrays (dynamic, never compiled in).
+
+:class:`Params` holds α, α12, μ, ω, U_w, T_w, L, Δt (and the Lees–Edwards shear rate and initial
+temperature). Changing any of them reuses the compiled program of the :class:`~.scene.Scene`.
+Every field may carry a leading **ensemble axis** ``(E,)``: the members of an ensemble (different
+wall speeds, lengths, time steps, ... of one scene) run side by side in one vmapped program, and
+can be spread over devices. The impurity fields carry a trailing species axis ``(n_impurities,)``.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .._validate import check_real
+
+__all__ = ["Params", "make_params", "check_params", "SCALAR_FIELDS", "IMPURITY_FIELDS"]
+
+SCALAR_FIELDS = ("alpha", "dt", "length", "wall_speed", "wall_temperature", "shear_rate",
+                 "initial_temperature")
+IMPURITY_FIELDS = ("alpha12", "mass_ratio", "size_ratio")
+
+
+class Params(NamedTuple):
+    """Physical values of a run (simulation units of THEORY.md §9.1; a pytree).
+
+    Attributes:
+        alpha: gas restitution α in (0, 1].
+        dt: time step Δt.
+        length: plate separation L (walls) or box height (Lees–Edwards).
+        wall_speed: relative wall speed U_w (walls; the top wall moves at +U_w/2).
+        wall_temperature: T_w of both walls (walls; also the initial gas temperature there).
+        shear_rate: imposed du_x/dy (Lees–Edwards).
+        initial_temperature: temperature of the initial Maxwellian (Lees–Edwards).
+        alpha12, mass_ratio, size_ratio: α12, μ = m1/m2, ω = d1/d2 of each impurity species
+            (trailing axis of length ``scene.n_impurities``).
+
+    Scalar fields have the ensemble shape (``()`` or ``(E,)``), impurity fields that shape plus
+    ``(n_impurities,)``. Build with :func:`make_params` (broadcasts and validates).
+    """
+
+    alpha: Any
+    dt: Any
+    length: Any
+    wall_speed: Any
+    wall_temperature: Any
+    shear_rate: Any
+    initial_temperature: Any
+    alpha12: Any
+    mass_ratio: Any
+    size_ratio: Any
+
+    @property
+    def ensemble_shape(self) -> tuple:
+        return tuple(np.shape(self.alpha))
+
+    @property
+    def ensemble_size(self) -> int:
+        """Number of members (1 for a single run)."""
+        return int(np.prod(self.ensemble_shape, dtype=int))
+
+    def member(self, i) -> "Params":
+        """Member ``i`` of an ensemble (a single-run Params)."""
+        if not self.ensemble_shape:
+            raise ValueError("member() needs ensemble params (a leading ensemble axis)")
+        return Params(*(np.asarray(v)[i] for v in self))
+
+    def to_dict(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in self._asdict().items()}
+
+    @staticmethod
+    def from_dict(d: dict) -> "Params":
+        return Params(**{k: np.asarray(d[k], dtype=np.float64) for k in Params._fields})
+
+    @staticmethod
+    def stack(members) -> "Params":
+        """An ensemble from single-run Params (all with the same number of impurity species)."""
+        members = list(members)
+        if not members:
+            raise ValueError("stack needs at least one Params")
+        return Params(*(np.stack([np.asarray(m[i], dtype=np.float64) for m in members])
+                        for i in range(len(Params._fields))))
+
+
+_RANGES = {
+    "alpha": dict(lo=0.0, hi=1.0, lo_open=True),
+    "dt": dict(lo=0.0, lo_open=True),
+    "length": dict(lo=0.0, lo_open=True),
+    "wall_speed": dict(),
+    "wall_temperature": dict(lo=0.0, lo_open=True),
+    "shear_rate": dict(),
+    "initial_temperature": dict(lo=0.0, lo_open=True),
+    "alpha12": dict(lo=0.0, hi=1.0, lo_open=True),
+    "mass_ratio": dict(lo=0.0, lo_open=True),
+    "size_ratio": dict(lo=0.0, lo_open=True),
+}
+
+
+def make_params(*, n_impurities, alpha, dt, length, wall_speed=0.0, wall_temperature=1.0,
+                shear_rate=0.0, initial_temperature=1.0, alpha12=None, mass_ratio=None,
+                size_ratio=1.0) -> Params:
+    """Validated, broadcast :class:`Params` (numpy float64).
+
+    Scalar fields are numbers or 1-d sequences (an ensemble; all non-scalar ones of one length).
+    Impurity fields are one value per impurity species (a number applies to all), or arrays of
+    shape ``(E, n_impurities)``; ``alpha12=None`` means α12 = α.
+    """
+    vals = dict(alpha=alpha, dt=dt, length=length, wall_speed=wall_speed,
+                wall_temperature=wall_temperature, shear_rate=shear_rate,
+                initial_temperature=initial_temperature)
+    for k, v in vals.items():
+        check_real(k, v, **_RANGES[k])
+    arrs = {k: np.asarray(v, dtype=np.float64) for k, v in vals.items()}
+    shapes = {k: a.shape for k, a in arrs.items() if a.ndim}
+    if any(len(s) > 1 for s in shapes.values()):
+        bad = next(k for k, s in shapes.items() if len(s) > 1)
+        raise ValueError(f"{bad} must be a number or a 1-d sequence (an ensemble), got shape {shapes[bad]}")
+    lengths = {s[0] for s in shapes.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"ensemble fields must have one length, got {dict(shapes)}")
+    ens = (lengths.pop(),) if lengths else ()
+    out = {k: np.broadcast_to(a, ens).copy() for k, a in arrs.items()}
+    T = int(n_impurities)
+    if T == 0:
+        if mass_ratio is not None and np.size(mass_ratio):
+            raise ValueError("mass_ratio given but the scene has no impurity species")
+        for k in IMPURITY_FIELDS:
+            out[k] = np.zeros(ens + (0,))
+        return Params(**out)
+    if mass_ratio is None:
+        raise ValueError("mass_ratio is required for a scene with impurity species")
+    imp = dict(mass_ratio=mass_ratio, size_ratio=size_ratio,
+               alpha12=out["alpha"][..., None] if alpha12 is None else alpha12)
+    for k, v in imp.items():
+        check_real(k, v, **_RANGES[k])
+        a = np.asarray(v, dtype=np.float64)
+        if a.ndim and a.shape[-1] not in (1, T):
+            raise ValueError(f"{k} must have one value per impurity species ({T}), got shape {a.shape}")
+        try:
+            out[k] = np.broadcast_to(a, ens + (T,)).copy()
+        except ValueError:
+            raise ValueError(f"{k} of shape {a.shape} does not broadcast to (ensemble, species) "
+                             f"= {ens + (T,)}") from None
+    return Params(**out)
+
+
+def check_params(scene, params: Params) -> Params:
+    """Check ``params`` against ``scene`` (shapes, ranges, drag) and return numpy float64 params."""
+    if not isinstance(params, Params):
+        raise ValueError(f"params must be a dsmc.Params, got {type(params).__name__}")
+    p = Params(*(np.asarray(v, dtype=np.float64) for v in params))
+    ens = p.ensemble_shape
+    if len(ens) > 1:
+        raise ValueError(f"params may have at most one ensemble axis, got shape {ens}")
+    for k in SCALAR_FIELDS:
+        if getattr(p, k).shape != ens:
+            raise ValueError(f"params.{k} has shape {getattr(p, k).shape}, expected the ensemble shape {ens}")
+        check_real(k, getattr(p, k), **_RANGES[k])
+    for k in IMPURITY_FIELDS:
+        want = ens + (scene.n_impurities,)
+        if getattr(p, k).shape != want:
+            raise ValueError(f"params.{k} has shape {getattr(p, k).shape}, expected {want} "
+                             f"(ensemble, impurity species)")
+        check_real(k, getattr(p, k), **_RANGES[k])
+    if not scene.drag:
+        model = scene.collision_model
+        no_imp_drag = getattr(model, "rho", None) == 1.0 and np.all(p.alpha12 == 1.0)
+        if np.any(p.alpha < 1.0) or (scene.n_impurities and not no_imp_drag):
+            raise ValueError("scene.drag is False, but alpha < 1 or the impurity has a drag "
+                             "(alpha12 < 1 or a non-'gk' model): the run would miss the inelastic cooling")
+    return p

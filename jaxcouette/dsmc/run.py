@@ -1,0 +1,588 @@
+r"""The DSMC time loop: ensembles, devices, checkpoints (restart files), results.
+
+:func:`simulate` runs a :class:`~.scene.Scene` with :class:`~.params.Params` — one run, or an
+**ensemble** when the params carry a leading axis (members = different wall speeds, lengths, time
+steps, seeds of one scene, vmapped in one program; spread over ``devices`` with ``shard_map``).
+The whole run is **one compiled program** per (scene, ensemble size, table sizes, devices):
+transient and sampling chunks, any chunk length, any physical values reuse it.
+
+Schedule: ``transient`` steps, then ``blocks`` sampling blocks of ``block_len`` steps (a multiple of
+``scene.sample_every``; every ``sample_every``-th step of a block samples).
+The host loop calls the program on chunks of at most ``chunk_steps`` steps; the block accumulators
+travel *inside* the program, so neither the chunking nor a checkpoint/resume changes a single bit
+of the result (random numbers depend only on (key, step, species, event, row): see
+:mod:`jaxcouette.dsmc.step`). An event table that overflowed in a chunk (more events than rows) is
+detected from the returned counts; the chunk is redone from its start with larger tables and gives
+exactly the numbers an unbounded table would.
+
+Checkpoints: with ``checkpoint=PATH`` the state, the accumulators, the schedule position, the
+scene, the params and the run settings are written atomically (temporary file + rename) at chunk
+boundaries at most every ``checkpoint_every`` seconds; :func:`resume` continues a killed run and
+ends bit-identical to the uninterrupted one.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from functools import partial
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._config import check_float64
+from .._validate import scalar
+from ..metadata import run_metadata
+from .params import Params, check_params
+from .scene import Scene
+from .step import (SpeciesState, State, as_key, draw_tables, grow_budgets, init_state,
+                   step_with_tables, table_budgets)
+
+__all__ = ["SimulationResult", "simulate", "resume", "load_result", "load_checkpoint", "member_keys",
+           "Throughput", "throughput", "CompileCounter", "CHECKPOINT_FORMAT"]
+
+CHECKPOINT_FORMAT = "jaxcouette.dsmc.checkpoint/1"
+RESULT_FORMAT = "jaxcouette.dsmc.result/1"
+_BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+
+
+# ------------------------------------------------------------------------------ compilations
+class CompileCounter:
+    """Context manager counting XLA backend compilations (``jax.monitoring`` events) in its body.
+
+    ``with CompileCounter() as cc: ...; cc.count, cc.seconds``. Cache hits of the persistent
+    compilation cache are counted too (they are program builds of this process)."""
+
+    def __init__(self):
+        self.count = 0
+        self.seconds = 0.0
+
+    def _listener(self, event, duration, **kwargs):
+        if event == _BACKEND_COMPILE:
+            self.count += 1
+            self.seconds += duration
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self._listener)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listener)
+        return False
+
+
+# --------------------------------------------------------------------------- compiled program
+def _mesh(devices):
+    return jax.sharding.Mesh(np.asarray(devices, dtype=object), ("ensemble",))
+
+
+def _member_chunk(scene, budgets, state, acc, params, n_steps, sample):
+    """One member, ``n_steps`` steps from a position aligned to ``scene.sample_every``: every
+    ``sample_every``-th step samples into ``acc`` when ``sample`` (one copy of the step in the
+    program). Returns (state, acc, max event counts (S, 2))."""
+    every = scene.sample_every
+
+    def body(i, carry):
+        st, acc, mx = carry
+        tables = jax.lax.optimization_barrier(draw_tables(scene, budgets, st.key, st.step))
+        st, sums, cnt = step_with_tables(scene, params, st, tables, sample & ((i + 1) % every == 0))
+        return st, tuple(a + s for a, s in zip(acc, sums)), jnp.maximum(mx, cnt)
+
+    mx0 = jnp.zeros((len(scene.species), 2), jnp.int32)
+    return jax.lax.fori_loop(0, n_steps, body, (state, acc, mx0))
+
+
+@partial(jax.jit, static_argnums=(0, 1, 2))
+def _chunk_program(scene, budgets, devices, state, acc, params, n_steps, sample):
+    body = jax.vmap(partial(_member_chunk, scene, budgets), in_axes=(0, 0, 0, None, None))
+    if len(devices) == 1:
+        return body(state, acc, params, n_steps, sample)
+    P = jax.sharding.PartitionSpec
+    e, r = P("ensemble"), P()
+    # members never communicate: no collectives, so the varying-axis checks are not needed
+    sharded = jax.shard_map(body, mesh=_mesh(devices), in_specs=(e, e, e, r, r), out_specs=e,
+                            check_vma=False)
+    return sharded(state, acc, params, n_steps, sample)
+
+
+@partial(jax.jit, static_argnums=(0,))
+def _init_program(scene, params, keys):
+    return jax.vmap(partial(init_state, scene))(params, keys)
+
+
+# ------------------------------------------------------------------------------------ results
+@dataclasses.dataclass
+class SimulationResult:
+    """Output of :func:`simulate`.
+
+    Attributes:
+        scene: the :class:`~.scene.Scene`; params: the :class:`~.params.Params` (numpy).
+        columns: names of the raw moment columns (``scene.sample_columns``).
+        sums: species name -> array ``ensemble_shape + (blocks, cells, columns)`` of per-block raw
+            moment sums (each sampled step contributes the average of its pre- and post-collision
+            sums).
+        samples_per_block, steps, transient: the schedule actually run.
+        wall_time: seconds of the run (compilation included); compile_time: seconds compiling.
+        state: final :class:`~.step.State` (ensemble axis as params; None after :func:`load_result`).
+        key_data: raw uint32 data of the member keys.
+        budgets: final event-table sizes; devices: number of devices used.
+        metadata: :func:`jaxcouette.metadata.run_metadata` of the run (settings, versions, machine).
+    """
+
+    scene: Scene
+    params: Params
+    columns: tuple
+    sums: dict
+    samples_per_block: int
+    steps: int
+    transient: int
+    wall_time: float
+    compile_time: float = 0.0
+    state: Optional[State] = None
+    key_data: Optional[np.ndarray] = None
+    budgets: tuple = ()
+    devices: int = 1
+    metadata: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def ensemble_shape(self) -> tuple:
+        return self.params.ensemble_shape
+
+    @property
+    def blocks(self) -> int:
+        return next(iter(self.sums.values())).shape[-3]
+
+    @property
+    def particle_updates(self) -> int:
+        """Particle-steps of all species and members."""
+        return self.scene.total_particles * self.steps * self.params.ensemble_size
+
+    def member(self, i) -> "SimulationResult":
+        """Member ``i`` of an ensemble result, as a single-run result."""
+        if not self.ensemble_shape:
+            raise ValueError("member() needs an ensemble result")
+        st = None if self.state is None else jax.tree_util.tree_map(lambda x: x[i], self.state)
+        return dataclasses.replace(
+            self, params=self.params.member(i), sums={k: v[i] for k, v in self.sums.items()},
+            state=st, key_data=None if self.key_data is None else self.key_data[i])
+
+    def members(self):
+        """The single-run results of the members (or ``[self]`` for a single run)."""
+        if not self.ensemble_shape:
+            return [self]
+        return [self.member(i) for i in range(self.ensemble_shape[0])]
+
+    def settings(self) -> dict:
+        return dict(scene=self.scene.to_dict(), params=self.params.to_dict(),
+                    steps=self.steps, transient=self.transient, blocks=self.blocks,
+                    samples_per_block=self.samples_per_block, columns=list(self.columns),
+                    budgets=list(self.budgets), devices=self.devices,
+                    wall_time=self.wall_time, compile_time=self.compile_time,
+                    key_data=None if self.key_data is None else np.asarray(self.key_data).tolist())
+
+    def save(self, path) -> None:
+        """Save the block sums with the settings and :func:`~jaxcouette.metadata.run_metadata`
+        (JSON inside the ``.npz``)."""
+        meta = dict(self.metadata or run_metadata(**self.settings()), format=RESULT_FORMAT)
+        meta["settings"] = self.settings()
+        arrays = {f"sums_{k}": np.asarray(v) for k, v in self.sums.items()}
+        _atomic_savez(path, metadata=np.array(json.dumps(meta)), **arrays)
+
+
+def load_result(path) -> SimulationResult:
+    """Load a result saved with :meth:`SimulationResult.save` (the particle state is not kept)."""
+    with np.load(path, allow_pickle=False) as f:
+        meta = json.loads(str(f["metadata"]))
+        sums = {k[5:]: np.array(f[k]) for k in f.files if k.startswith("sums_")}
+    if meta.get("format") != RESULT_FORMAT:
+        raise ValueError(f"{path}: not a jaxcouette DSMC result (format {meta.get('format')!r})")
+    s = meta["settings"]
+    return SimulationResult(
+        scene=Scene.from_dict(s["scene"]), params=Params.from_dict(s["params"]),
+        columns=tuple(s["columns"]), sums=sums, samples_per_block=s["samples_per_block"],
+        steps=s["steps"], transient=s["transient"], wall_time=s["wall_time"],
+        compile_time=s.get("compile_time", 0.0),
+        key_data=None if s["key_data"] is None else np.asarray(s["key_data"], np.uint32),
+        budgets=tuple(s["budgets"]), devices=s.get("devices", 1), metadata=meta)
+
+
+def _atomic_savez(path, **arrays):
+    path = os.fspath(path)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------------- the loop
+def member_keys(key, n):
+    """The member keys of an ensemble of ``n`` from one seed/key: ``jax.random.split(key, n)``
+    (a single run, n = 0, uses the key itself). Running member i alone with key
+    ``member_keys(key, n)[i]`` reproduces it."""
+    key = as_key(key)
+    return key if n == 0 else jax.random.split(key, n)
+
+
+def _device_params(params: Params):
+    """(E, params with a leading member axis as jax arrays) of checked numpy params."""
+    lead = len(params.ensemble_shape)
+    E = params.ensemble_shape[0] if lead else 1
+    return E, Params(*(jnp.asarray(np.reshape(v, (E,) + np.shape(v)[lead:])) for v in params))
+
+
+def _member_key_array(key, params):
+    """(E,) typed member keys: the key itself for a single run, :func:`member_keys` for an
+    ensemble, or an explicit array of E keys."""
+    if not params.ensemble_shape:
+        k = as_key(key)
+        if k.ndim:
+            raise ValueError(f"key: a single run takes one key, got an array of shape {k.shape}")
+        return k[None]
+    E = params.ensemble_shape[0]
+    k = as_key(key)
+    if k.ndim == 0:
+        return member_keys(k, E)
+    if k.shape != (E,):
+        raise ValueError(f"key: expected one key or {E} member keys, got shape {k.shape}")
+    return k
+
+
+def _check_tables(scene, tables):
+    try:
+        c, w = tables
+        t = (int(c), int(w))
+    except (TypeError, ValueError):
+        raise ValueError(f"tables must be (collision rows, wall rows), got {tables!r}") from None
+    if min(t) < 1 or t != tuple(tables):
+        raise ValueError(f"tables must be two positive integers (collision rows, wall rows), got {tables!r}")
+    return t
+
+
+def _resolve_devices(devices, E):
+    if devices is None:
+        return (jax.devices()[0],)
+    if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+        avail = jax.devices()
+        scalar("devices", int(devices), 1, len(avail), integer=True)
+        devices = avail[:int(devices)]
+    devices = tuple(devices)
+    if E % len(devices):
+        raise ValueError(f"devices: the ensemble size {E} must be a multiple of the number of "
+                         f"devices, got {len(devices)} devices")
+    return devices
+
+
+class _Plan(NamedTuple):
+    steps: int
+    transient: int
+    blocks: int
+    block_len: int
+    every: int
+    chunk_steps: int
+
+
+def _plan(scene, steps, transient, blocks, chunk_steps):
+    scalar("steps", steps, 1, integer=True)
+    scalar("transient", transient, 0, integer=True)
+    scalar("blocks", blocks, 1, integer=True)
+    scalar("chunk_steps", chunk_steps, 1, integer=True)
+    if transient >= steps:
+        raise ValueError(f"transient must lie in [0, steps) = [0, {steps}), got {transient}")
+    every = scene.sample_every
+    block_len = ((steps - transient) // blocks // every) * every
+    if block_len == 0:
+        raise ValueError(
+            f"steps - transient = {steps - transient} is too short for blocks={blocks} blocks of "
+            f"sample_every={every} steps; need steps - transient >= {blocks * every}")
+    return _Plan(steps, steps - block_len * blocks, blocks, block_len, every, chunk_steps)
+
+
+class _Run:
+    """Mutable run position (what a checkpoint holds)."""
+
+    def __init__(self, scene, params, plan, state, acc, blocks_done, position, budgets):
+        self.scene, self.params, self.plan = scene, params, plan
+        self.state, self.acc, self.blocks_done = state, acc, blocks_done
+        self.position, self.budgets = position, budgets
+
+
+def _zeros_acc(scene, E):
+    return tuple(jnp.zeros((E, scene.ncells, len(scene.sample_columns)), jnp.float64)
+                 for _ in scene.species)
+
+
+def _next_chunk(plan, position):
+    """(steps, sample) of the next chunk from ``position``: transient chunks (the first one short,
+    so that the event tables adapt early), then sampling chunks of whole sampling groups that never
+    cross a block boundary."""
+    if position < plan.transient:
+        return min(plan.transient - position, plan.chunk_steps if position else min(100, plan.chunk_steps)), False
+    into = (position - plan.transient) % plan.block_len
+    return min(plan.block_len - into, max(plan.every, (plan.chunk_steps // plan.every) * plan.every)), True
+
+
+def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_start, cc):
+    scene, plan = run.scene, run.plan
+    E, jp = _device_params(run.params)
+    particles = scene.species_particles
+    last_report = [t_start]
+    last_ckpt = time.perf_counter()
+    ups = scene.total_particles * E
+
+    def report(label, force=False):
+        now = time.perf_counter()
+        el = now - t_start
+        show = progress if progress is not None else el > 10.0
+        if show and (force or now - last_report[0] > 5.0):
+            done = run.position
+            rate = done / max(el, 1e-9)
+            eta = (plan.steps - done) / max(rate, 1e-9)
+            print(f"[dsmc] {label}: step {done}/{plan.steps} ({100 * done / plan.steps:.0f}%), "
+                  f"{rate * ups:.3g} particle-updates/s, elapsed {el:.0f} s, ETA {eta:.0f} s",
+                  file=sys.stderr, flush=True)
+            last_report[0] = now
+
+    while run.position < plan.steps:
+        n, sample = _next_chunk(plan, run.position)
+        while True:
+            st, acc, mx = _chunk_program(scene, run.budgets, devices, run.state, run.acc, jp,
+                                         np.int32(n), np.bool_(sample))
+            used = np.asarray(mx).max(axis=0)  # (S, 2) over members
+            over = bool(np.any(used.max(axis=0) > np.asarray(run.budgets)))
+            new = grow_budgets(run.budgets, used, particles)
+            if over:
+                if progress:
+                    print(f"[dsmc] event table overflow at step {run.position}: redoing the chunk "
+                          f"with tables {new}", file=sys.stderr, flush=True)
+                run.budgets = new
+                continue
+            run.budgets = new
+            break
+        run.state, run.acc = st, acc
+        run.position += n
+        label = "transient"
+        if sample:
+            b = (run.position - plan.transient - 1) // plan.block_len
+            label = f"block {b + 1}/{plan.blocks}"
+            if (run.position - plan.transient) % plan.block_len == 0:
+                run.blocks_done.append(tuple(np.asarray(a) for a in run.acc))
+                run.acc = _zeros_acc(scene, E)
+        report(label, force=run.position == plan.steps)
+        if checkpoint is not None and run.position < plan.steps and (
+                time.perf_counter() - last_ckpt >= checkpoint_every):
+            _write_checkpoint(checkpoint, run, cc)
+            last_ckpt = time.perf_counter()
+    jax.block_until_ready(run.state)
+
+
+def _finish(run: _Run, *, devices, t_start, cc, squeeze) -> SimulationResult:
+    scene, plan = run.scene, run.plan
+    sums = {}
+    for s, name in enumerate(scene.species):
+        arr = np.stack([b[s] for b in run.blocks_done], axis=1)  # (E, B, C, k)
+        sums[name] = arr[0] if squeeze else arr
+    state = jax.tree_util.tree_map(lambda x: x[0], run.state) if squeeze else run.state
+    keys = np.asarray(jax.random.key_data(state.key))
+    res = SimulationResult(
+        scene=scene, params=run.params, columns=scene.sample_columns, sums=sums,
+        samples_per_block=plan.block_len // plan.every, steps=plan.steps, transient=plan.transient,
+        wall_time=time.perf_counter() - t_start, compile_time=cc.seconds, state=state,
+        key_data=keys, budgets=run.budgets, devices=len(devices))
+    res.metadata = run_metadata(**res.settings())
+    return res
+
+
+def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 0, blocks: int = 10,
+             state: Optional[State] = None, progress=None, chunk_steps: int = 2000, devices=None,
+             checkpoint=None, checkpoint_every: float = 300.0, tables=None) -> SimulationResult:
+    """Run the DSMC of ``scene`` with ``params`` and return the per-block sampled moment sums.
+
+    Args:
+        scene: the :class:`~.scene.Scene` (static: fixes the compiled program).
+        params: :class:`~.params.Params`; a leading ensemble axis (E,) runs E members at once.
+        key: int seed or jax PRNG key; an ensemble uses :func:`member_keys` (or give an array of E
+            keys). The same key and arguments give bit-identical results, however chunked.
+        steps: total time steps (>= 1), transient included.
+        transient: steps run before sampling starts (discarded). The remaining
+            ``steps - transient`` form ``blocks`` equal blocks whose length is a multiple of
+            ``scene.sample_every``; a remainder is added to the transient.
+        blocks: sampling blocks (time blocks for the jackknife error bars).
+        state: continue from this state (ensemble axis like params) instead of a fresh one.
+        progress: progress lines on stderr, at most one per 5 s (True/False; None: only once the
+            run has taken 10 s).
+        chunk_steps: steps per call of the compiled program (progress/checkpoint granularity; it
+            changes nothing in the results).
+        devices: None (default device), a number of devices, or a list of devices; the ensemble is
+            split across them (its size must be a multiple of their number).
+        checkpoint: path of a restart file written during the run (see :func:`resume`).
+        checkpoint_every: seconds between checkpoint writes (0: after every chunk).
+        tables: initial event-table rows ``(collision, wall)`` (default: estimated by
+            :func:`~.step.table_budgets`). A tuning knob: tables grow when used up, an overflow
+            is redone, and the results do not depend on it.
+
+    Returns:
+        :class:`SimulationResult`.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a dsmc.Scene, got {type(scene).__name__}")
+    check_float64()
+    params = check_params(scene, params)
+    plan = _plan(scene, steps, transient, blocks, chunk_steps)
+    scalar("checkpoint_every", checkpoint_every, 0.0)
+    budgets = table_budgets(scene, params) if tables is None else _check_tables(scene, tables)
+    squeeze = not params.ensemble_shape
+    devs = _resolve_devices(devices, 1 if squeeze else params.ensemble_shape[0])
+    E, jp = _device_params(params)
+    keys = _member_key_array(key, params)
+    t0 = time.perf_counter()
+    with CompileCounter() as cc:
+        if state is None:
+            st = _init_program(scene, jp, keys)
+        else:
+            st = jax.tree_util.tree_map(lambda x: x[None], state) if squeeze else state
+            st = st._replace(key=keys)
+        run = _Run(scene, params, plan, st, _zeros_acc(scene, E), [], 0, budgets)
+        _execute(run, devices=devs, progress=progress, checkpoint=checkpoint,
+                 checkpoint_every=checkpoint_every, t_start=t0, cc=cc)
+    res = _finish(run, devices=devs, t_start=t0, cc=cc, squeeze=squeeze)
+    if checkpoint is not None and os.path.exists(checkpoint):
+        os.remove(checkpoint)  # the run is complete: the result supersedes the restart file
+    return res
+
+
+# -------------------------------------------------------------------------------- checkpoints
+def _write_checkpoint(path, run: _Run, cc):
+    scene, plan = run.scene, run.plan
+    arrays = {f"params_{k}": np.asarray(v) for k, v in run.params._asdict().items()}
+    arrays["key_data"] = np.asarray(jax.random.key_data(run.state.key))
+    arrays["step"] = np.asarray(run.state.step)
+    for s, sp in enumerate(run.state.species):
+        for f in SpeciesState._fields:
+            arrays[f"s{s}_{f}"] = np.asarray(getattr(sp, f))
+        arrays[f"acc{s}"] = np.asarray(run.acc[s])
+        if run.blocks_done:
+            arrays[f"blocks{s}"] = np.stack([b[s] for b in run.blocks_done])
+    info = dict(format=CHECKPOINT_FORMAT, scene=scene.to_dict(), plan=plan._asdict(),
+                position=run.position, blocks_done=len(run.blocks_done),
+                budgets=list(run.budgets), ensemble=bool(run.params.ensemble_shape))
+    meta = run_metadata(**info)
+    _atomic_savez(path, checkpoint=np.array(json.dumps(meta)), **arrays)
+
+
+class Checkpoint(NamedTuple):
+    """A restart file's content (see :func:`load_checkpoint`)."""
+
+    scene: Scene
+    params: Params
+    position: int
+    steps: int
+    metadata: dict
+
+
+def _read_checkpoint(path):
+    with np.load(path, allow_pickle=False) as f:
+        meta = json.loads(str(f["checkpoint"]))
+        arrays = {k: np.array(f[k]) for k in f.files if k != "checkpoint"}
+    info = meta["settings"]
+    if info.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not a jaxcouette DSMC checkpoint (format {info.get('format')!r})")
+    return meta, info, arrays
+
+
+def load_checkpoint(path) -> Checkpoint:
+    """Scene, params, position and metadata of a restart file (without resuming)."""
+    meta, info, arrays = _read_checkpoint(path)
+    params = Params(**{k: arrays[f"params_{k}"] for k in Params._fields})
+    return Checkpoint(Scene.from_dict(info["scene"]), params, info["position"], info["plan"]["steps"], meta)
+
+
+def resume(path, *, progress=None, devices=None, checkpoint=True, checkpoint_every: float = 300.0
+           ) -> SimulationResult:
+    """Continue a run from its restart file; the result equals the uninterrupted run bit for bit.
+
+    Args:
+        path: the checkpoint written by :func:`simulate` (or an earlier :func:`resume`).
+        checkpoint: keep writing checkpoints to ``path`` (True), to another path, or not (None/False).
+        progress, devices, checkpoint_every: as in :func:`simulate`.
+    """
+    meta, info, arrays = _read_checkpoint(path)
+    scene = Scene.from_dict(info["scene"])
+    params = check_params(scene, Params(**{k: arrays[f"params_{k}"] for k in Params._fields}))
+    plan = _Plan(**info["plan"])
+    squeeze = not info["ensemble"]
+    E = 1 if squeeze else params.ensemble_shape[0]
+    devs = _resolve_devices(devices, E)
+    species = tuple(SpeciesState(*(jnp.asarray(arrays[f"s{s}_{f}"]) for f in SpeciesState._fields))
+                    for s in range(len(scene.species)))
+    state = State(key=jax.random.wrap_key_data(jnp.asarray(arrays["key_data"], jnp.uint32)),
+                  step=jnp.asarray(arrays["step"]), species=species)
+    acc = tuple(jnp.asarray(arrays[f"acc{s}"]) for s in range(len(scene.species)))
+    nb = info["blocks_done"]
+    blocks_done = [tuple(arrays[f"blocks{s}"][b] for s in range(len(scene.species))) for b in range(nb)]
+    run = _Run(scene, params, plan, state, acc, blocks_done, info["position"], tuple(info["budgets"]))
+    ck = os.fspath(path) if checkpoint is True else (checkpoint or None)
+    t0 = time.perf_counter()
+    with CompileCounter() as cc:
+        _execute(run, devices=devs, progress=progress, checkpoint=ck,
+                 checkpoint_every=checkpoint_every, t_start=t0, cc=cc)
+    res = _finish(run, devices=devs, t_start=t0, cc=cc, squeeze=squeeze)
+    res.metadata["resumed_from"] = dict(path=os.fspath(path), position=info["position"],
+                                        written=meta.get("time"))
+    if ck is not None and os.path.exists(ck):
+        os.remove(ck)
+    return res
+
+
+# --------------------------------------------------------------------------------- throughput
+class Throughput(NamedTuple):
+    """Measured speed of the time loop (compilation excluded): particle-updates per second of all
+    species and members, seconds per step, compile seconds, particles per member, ensemble size,
+    devices."""
+
+    updates_per_s: float
+    seconds_per_step: float
+    compile_seconds: float
+    particles: int
+    ensemble: int
+    devices: int
+
+
+def throughput(scene: Scene, params: Params, *, steps: int = 200, key=0, devices=None,
+               warmup: int = 50) -> Throughput:
+    """Speed of the compiled time loop as :func:`simulate` runs it (groups of
+    ``scene.sample_every`` steps, the last one sampling), after ``warmup`` steps that compile the
+    program and size the event tables."""
+    check_float64()
+    params = check_params(scene, params)
+    scalar("steps", steps, 1, integer=True)
+    scalar("warmup", warmup, 1, integer=True)
+    devs = _resolve_devices(devices, params.ensemble_shape[0] if params.ensemble_shape else 1)
+    E, jp = _device_params(params)
+    keys = _member_key_array(key, params)
+    every = scene.sample_every
+    call = lambda st, acc, b, n: _chunk_program(scene, b, devs, st, acc, jp, np.int32(n),  # noqa: E731
+                                                np.bool_(True))
+    with CompileCounter() as cc:
+        st = _init_program(scene, jp, keys)
+        acc = _zeros_acc(scene, E)
+        budgets = table_budgets(scene, params)
+        for _ in range(4):  # until the tables stop growing (the timed call must not compile)
+            st, acc, mx = call(st, acc, budgets, max(every, warmup // every * every))
+            new = grow_budgets(budgets, np.asarray(mx).max(axis=0), scene.species_particles)
+            if new == budgets:
+                break
+            budgets = new
+        jax.block_until_ready(st)
+    n = max(every, steps // every * every)
+    t = time.perf_counter()
+    st, acc, _ = call(st, acc, budgets, n)
+    jax.block_until_ready(st)
+    dt = time.perf_counter() - t
+    return Throughput(scene.total_particles * E * n / dt, dt / n, cc.seconds,
+                      scene.total_particles, E, len(devs))

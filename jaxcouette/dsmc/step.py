@@ -1,0 +1,326 @@
+r"""One DSMC time step, generic over species and collision operators (THEORY.md §9.2).
+
+One step of length :math:`h = \Delta t` (Strang splitting, written with the two half-streams of
+consecutive steps merged, so the stored positions are those of the collision phase):
+
+1. bin every species into cells (``scene.cells`` equal cells across the channel; Lees–Edwards: one
+   box-global cell, velocities relative to the imposed flow ``shear_rate·y``) and form the cell
+   moments :math:`n_c, \mathbf u_c, T_c = (m/3N_c)\sum|\mathbf v-\mathbf u_c|^2` (the ``1/N_c``
+   estimator makes the BGK relaxation conserve momentum and energy *on average*, exactly);
+2. the collision stage of the scene's operator (:mod:`jaxcouette.dsmc.collisions`) for all species;
+3. sampling steps: the per-cell raw moment sums before and after the collision stage are averaged
+   (equal to the step-boundary state to second order in h);
+4. free streaming over h; diffuse re-emission at the walls (the rest of the step flown from the
+   wall) or Lees–Edwards images (:math:`y\mp L`, :math:`v_x\mp \dot\gamma L`).
+
+Random numbers: the collision and wall events of a step read rows of small per-species *event
+tables*; row r of the table of (species s, event kind e) at step t is a function of
+(key, t, s, e, r) only (partitionable threefry, :func:`draw_tables`), never of the table size or of
+how the run is chunked. The tables are materialised behind an optimisation barrier before the
+step uses them (without it, XLA fused the generator into the per-particle gather and recomputed it
+N times).
+
+Public pieces: :func:`init_state`, :func:`draw_tables`, :func:`step_with_tables` (what the time
+loop runs), :func:`single_step` (one step from a state, for inspection and tests), :func:`table_budgets`.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple, Optional, Tuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .collisions import CellMoments, SpeciesView, event_draws
+
+__all__ = ["SpeciesState", "State", "StepOutput", "init_state", "table_budgets", "grow_budgets",
+           "draw_tables", "step_with_tables", "single_step", "as_key"]
+
+WALL_COLUMNS = (2, 1)  # wall re-emission: v_x, v_z normals, |v_y| from an exponential
+
+
+class SpeciesState(NamedTuple):
+    """Particles of one species: positions y (N,), velocities v (N, 3), and the collision
+    operator's per-particle state ``aux`` (N,) (BGK: the exponential collision clock)."""
+
+    y: Any
+    v: Any
+    aux: Any
+
+
+class State(NamedTuple):
+    """Simulation state (a pytree): PRNG key, step counter, one :class:`SpeciesState` per species
+    (gas first, then the impurities)."""
+
+    key: Any
+    step: Any
+    species: Tuple[SpeciesState, ...]
+
+    @property
+    def gas(self) -> SpeciesState:
+        return self.species[0]
+
+    @property
+    def impurities(self) -> Tuple[SpeciesState, ...]:
+        return self.species[1:]
+
+
+class StepOutput(NamedTuple):
+    """Output of :func:`single_step`: new state, sampled cell sums per species (None unless sampled) and
+    the event counts (S, 2) = (collision events, wall events) per species."""
+
+    state: State
+    sums: Optional[Tuple]
+    counts: Any
+
+
+def as_key(key):
+    """A typed PRNG key from an int seed, a typed key or raw uint32 key data."""
+    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+        return jax.random.key(int(key))
+    key = key if isinstance(key, jax.Array) else jnp.asarray(key)
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return key
+    return jax.random.wrap_key_data(jnp.asarray(key, jnp.uint32))
+
+
+# ----------------------------------------------------------------------------------- helpers
+def _mass(params, s):
+    return 1.0 if s == 0 else params.mass_ratio[s - 1]
+
+
+def _flow(scene, params, y):
+    """Imposed/initial flow u_x(y)."""
+    if scene.lees_edwards:
+        return params.shear_rate * y
+    return params.wall_speed * y / params.length
+
+
+def _columns(v, names):
+    """Per-particle moment columns ``names`` (see Scene.sample_columns) in float64 -> (N, k)."""
+    v = v.astype(jnp.float64)
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    v2 = vx * vx + vy * vy + vz * vz
+    out = []
+    for c in names:
+        if c == "1":
+            out.append(jnp.ones_like(vx))
+        elif c in ("x", "y", "z"):
+            out.append(v[:, "xyz".index(c)])
+        elif c == "v2":
+            out.append(v2)
+        elif c.startswith("v2"):
+            out.append(v2 * v[:, "xyz".index(c[2])])
+        else:
+            out.append(v[:, "xyz".index(c[0])] * v[:, "xyz".index(c[1])])
+    return jnp.stack(out, axis=1)
+
+
+def _cell_sums(w, idx, cells):
+    if cells == 1:
+        return jnp.sum(w, axis=0, keepdims=True)
+    return jax.ops.segment_sum(w, idx, num_segments=cells)
+
+
+_MOMENT_NAMES = ("1", "x", "y", "z", "v2")  # the columns the collision moments come from
+
+
+def _moments(S, names, mass, n_scale):
+    """CellMoments from raw sums (1/N_c temperature estimator)."""
+    i = names.index
+    cnt = S[:, i("1")]
+    nc = jnp.maximum(cnt, 1.0)
+    u = jnp.stack([S[:, i("x")], S[:, i("y")], S[:, i("z")]], 1) / nc[:, None]
+    e2 = S[:, i("v2")]
+    T = jnp.maximum(mass * (e2 / nc - jnp.sum(u * u, 1)) / 3.0, 0.0)
+    return CellMoments(cnt, cnt * n_scale, u, T)
+
+
+def _cell_index(scene, params, y):
+    if scene.ncells == 1:
+        return jnp.zeros(y.shape, jnp.int32)
+    L = params.length.astype(y.dtype)
+    i = jnp.floor((y + L / 2) * (scene.cells / L)).astype(jnp.int32)
+    return jnp.clip(i, 0, scene.cells - 1)
+
+
+def _frame(scene, params, y, v, sign):
+    """Lees–Edwards: velocities relative to (sign=-1) / back from (sign=+1) the flow shear·y."""
+    if not scene.lees_edwards:
+        return v
+    return v.at[:, 0].add(sign * params.shear_rate.astype(v.dtype) * y)
+
+
+# ----------------------------------------------------------------------------------- budgets
+def _ladder(x):
+    """Table sizes come from a fixed ladder (64·2^(k/2), rounded up to 64) so that similar runs
+    share compiled programs."""
+    k = max(0, math.ceil(2 * math.log2(max(float(x), 64.0) / 64.0) - 1e-9))
+    return int(64 * math.ceil(2 ** (k / 2)))
+
+
+def table_budgets(scene, params) -> Tuple[int, int]:
+    """Rows ``(collision, wall)`` of the per-step event tables (one table of each kind per species,
+    all of the same size), estimated on the host from concrete ``params`` (the largest over
+    species and ensemble members): mean events · 1.5 + 6σ + 64, on a fixed ladder of sizes. Only
+    speed depends on them, never the results (see :func:`draw_tables`)."""
+    coll, wall = 1.0, 0.0
+    for s, N in enumerate(scene.species_particles):
+        coll = max(coll, N * float(np.max(scene.operator.event_rate(scene, params, s))))
+        if not scene.lees_edwards:
+            m = 1.0 if s == 0 else np.asarray(params.mass_ratio)[..., s - 1]
+            T = np.asarray(params.wall_temperature) + np.asarray(params.wall_speed) ** 2 / 48.0
+            flux = 2 * N / np.asarray(params.length) * np.sqrt(T / (2 * math.pi * m)) * np.asarray(params.dt)
+            wall = max(wall, float(np.max(flux)))
+    N = max(scene.species_particles)
+    return tuple(min(N, _ladder(1.5 * x + 6 * math.sqrt(x + 1) + 64)) if x else 1 for x in (coll, wall))
+
+
+def grow_budgets(budgets, used, particles):
+    """Budgets grown where the largest use (over species, ``used`` (S, 2)) came within 10 % of the
+    size (or overflowed)."""
+    N = max(particles)
+    u = np.max(np.asarray(used), axis=0)
+    return tuple(min(N, _ladder(1.5 * ui + 64)) if ui > 0.9 * b and b < N else b
+                 for b, ui in zip(budgets, u))
+
+
+# ------------------------------------------------------------------------------- random tables
+def _uniform_rows(keys, rows, cols, dtype):
+    """(S, rows, cols) uniforms in [0, 1); row r of species s depends on (keys[s], r) only."""
+    with jax.threefry_partitionable(True):
+        return jax.vmap(lambda k: jax.random.uniform(k, (rows, cols), dtype))(keys)
+
+
+def _transform(u, n_normal):
+    """First ``n_normal`` columns -> standard normals (√2 erf⁻¹(2u − 1), as jax.random.normal),
+    the rest -> Exp(1) (−log(1 − u))."""
+    lo = jnp.nextafter(jnp.asarray(-1.0, u.dtype), jnp.asarray(0.0, u.dtype))
+    normal = jnp.sqrt(jnp.asarray(2.0, u.dtype)) * jax.lax.erf_inv(jnp.maximum(2 * u[..., :n_normal] - 1, lo))
+    return jnp.concatenate([normal, -jnp.log1p(-u[..., n_normal:])], axis=-1)
+
+
+def draw_tables(scene, budgets, key, step):
+    """The event tables of step ``step``: ``(collision (S, rows, cols), wall (S, rows, cols))``.
+
+    Row r of the table of (species s, kind e) depends only on (key, step, s, e, r): partitionable
+    threefry is forced locally and every (s, e) has its own key, so a larger table extends a
+    smaller one and results never depend on table sizes. One vmapped generator per kind keeps the
+    compiled program small."""
+    S = len(scene.species)
+    k = jax.random.fold_in(key, step)
+    keys = jax.vmap(lambda i: jax.random.fold_in(k, i))(jnp.arange(2 * S))
+    out = []
+    for e, (nn, nx) in enumerate((scene.operator.event_columns, WALL_COLUMNS)):
+        u = _uniform_rows(keys[e::2], budgets[e], nn + nx, scene.dtype)
+        out.append(_transform(u, nn))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------------- the state
+def init_state(scene, params, key) -> State:
+    """Initial state of one run (no ensemble axis): uniform density, a Maxwellian at T_w (walls) or
+    at the initial temperature (Lees–Edwards) around the linear flow profile."""
+    key = as_key(key)
+    dtype = scene.dtype
+    T0 = params.initial_temperature if scene.lees_edwards else params.wall_temperature
+    L = params.length
+    k0 = jax.random.fold_in(key, 2**31 - 1)
+    species = []
+    for s, N in enumerate(scene.species_particles):
+        ky, kv, kc = jax.random.split(jax.random.fold_in(k0, s), 3)
+        m = _mass(params, s)
+        y = ((jax.random.uniform(ky, (N,), jnp.float64) - 0.5) * L).astype(dtype)
+        v = jax.random.normal(kv, (N, 3), jnp.float64) * jnp.sqrt(T0 / m)
+        if scene.lees_edwards:  # exact zero mean peculiar velocity
+            v = v - jnp.mean(v, 0)
+        v = v.at[:, 0].add(_flow(scene, params, y.astype(jnp.float64))).astype(dtype)
+        species.append(SpeciesState(y, v, scene.operator.init_aux(kc, N, dtype)))
+    return State(key=key, step=jnp.zeros((), jnp.int32), species=tuple(species))
+
+
+def _stream(scene, params, s, sp: SpeciesState, table):
+    """Free flight over dt with wall re-emission or Lees–Edwards images. Returns state, count."""
+    dt = sp.y.dtype
+    h, L = params.dt.astype(dt), params.length.astype(dt)
+    y, v = sp.y, sp.v
+    yn = y + v[:, 1] * h
+    if scene.lees_edwards:
+        shift = (yn >= L / 2).astype(dt) - (yn < -L / 2).astype(dt)
+        yn = jnp.clip(yn - L * shift, -L / 2, L / 2)
+        v = v.at[:, 0].add(-params.shear_rate.astype(dt) * L * shift)
+        return sp._replace(y=yn, v=v), jnp.zeros((), jnp.int32)
+    top = yn > L / 2
+    bot = yn < -L / 2
+    hit = top | bot
+    d, count = event_draws(table, hit)
+    yw = jnp.where(top, L / 2, -L / 2)
+    t_rem = (yn - yw) / jnp.where(hit, v[:, 1], 1.0)
+    sq = jnp.sqrt(params.wall_temperature / _mass(params, s)).astype(dt)
+    half = (params.wall_speed / 2).astype(dt)
+    vx = jnp.where(top, half, -half) + sq * d[:, 0]
+    vz = sq * d[:, 1]
+    vy = jnp.where(top, -1.0, 1.0).astype(dt) * sq * jnp.sqrt(2.0 * d[:, 2])
+    vnew = jnp.stack([vx, vy, vz], 1)
+    v = jnp.where(hit[:, None], vnew, v)
+    y = jnp.clip(jnp.where(hit, yw + vy * t_rem, yn), -L / 2, L / 2)
+    return sp._replace(y=y, v=v), count
+
+
+def step_with_tables(scene, params, state: State, tables, sample):
+    """One step using the event ``tables`` of ``state.step`` (the time loop's kernel).
+
+    ``sample``: a Python bool (True: return the sampled sums, False: None) or a traced bool (the
+    sums, or zeros, behind one ``lax.cond``: one copy of the step serves plain and sampling steps).
+    Returns ``(state, sums, counts)``: sums is a tuple of (C, k) float64 cell sums per species,
+    the average of the pre- and post-collision sums of ``scene.sample_columns``; counts (S, 2)
+    int32 are the collision/wall events per species. The particles move the same way whether or
+    not the step samples."""
+    C = scene.ncells
+    cols = scene.sample_columns
+    names = _MOMENT_NAMES
+    moments, views = [], []
+    for s, sp in enumerate(state.species):
+        idx = _cell_index(scene, params, sp.y)
+        c = _frame(scene, params, sp.y, sp.v, -1.0)
+        S = _cell_sums(_columns(c, names), idx, C)
+        # density of a cell: count · (L/N)/(L/C) (mean density 1 for every species)
+        moments.append(_moments(S, names, _mass(params, s), C / scene.species_particles[s]))
+        views.append(SpeciesView(c, idx, sp.aux))
+    coll, wall = tables
+    out = scene.operator.collide(scene, params, tuple(moments), tuple(views),
+                                 tuple(coll[s] for s in range(len(views))))
+
+    def sampled(ops):
+        return tuple(0.5 * (_cell_sums(_columns(a, cols), i, C) + _cell_sums(_columns(b, cols), i, C))
+                     for a, b, i in zip(*ops))
+
+    ops = (tuple(v.c for v in views), out.c, tuple(v.cell for v in views))
+    if isinstance(sample, bool):
+        sums = sampled(ops) if sample else None
+    else:
+        zeros = tuple(jnp.zeros((C, len(cols)), jnp.float64) for _ in views)
+        sums = jax.lax.cond(sample, sampled, lambda ops: zeros, ops)
+    species, counts = [], []
+    for s, sp in enumerate(state.species):
+        new = SpeciesState(sp.y, _frame(scene, params, sp.y, out.c[s], 1.0), out.aux[s])
+        new, n_wall = _stream(scene, params, s, new, wall[s])
+        species.append(new)
+        counts.append(jnp.stack([out.events[s], n_wall]))
+    new_state = State(key=state.key, step=state.step + 1, species=tuple(species))
+    return new_state, sums, jnp.stack(counts).astype(jnp.int32)
+
+
+def single_step(scene, params, state: State, *, sample: bool = False, budgets=None) -> StepOutput:
+    """One DSMC step of a single run from ``state`` (draws the event tables of ``state.step``).
+
+    ``budgets`` (collision rows, wall rows) default to whole-population tables (every particle may
+    have an event: never overflows). ``params`` must be single-run (no ensemble axis). Composes with ``jit``/``vmap``
+    (``scene``, ``sample`` and ``budgets`` static)."""
+    if budgets is None:
+        N = max(scene.species_particles)
+        budgets = (N, 1 if scene.lees_edwards else N)
+    p = type(params)(*(jnp.asarray(v, jnp.float64) for v in params))
+    tables = draw_tables(scene, budgets, state.key, state.step)
+    return StepOutput(*step_with_tables(scene, p, state, tables, sample))
