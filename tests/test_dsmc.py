@@ -294,7 +294,7 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
 def test_float32_state_is_opt_in_per_run(ens_m):
     scene, params = ens_setup(precision="float32")
     x64 = jax.config.jax_enable_x64
-    r = dsmc.simulate(scene, params, key=11, steps=600, transient=100, blocks=5)
+    r = dsmc.simulate(scene, params, **dict(ENS_RUN, key=11))  # same length: the flow is still settling
     assert jax.config.jax_enable_x64 == x64 and jnp.zeros(()).dtype == jnp.float64  # nothing global
     assert r.state.gas.v.dtype == jnp.float32 and r.state.gas.y.dtype == jnp.float32
     assert all(v.dtype == np.float64 for v in r.sums.values())

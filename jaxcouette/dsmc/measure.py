@@ -277,7 +277,7 @@ def profiles(result, species="gas", *, member=None):
     if result.ensemble_shape:
         if member is None:
             raise ValueError("profiles of an ensemble result need member=<index>")
-        result = result.member(member)
+        result = result.member(member, state=False)
     s = result.scene.species_index(species)
     name = result.scene.species[s]
     nb = result.sums[name].shape[0]
@@ -401,7 +401,7 @@ def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2
     need = {"1", "x", "y", "z", "xx", "yy", "zz", "xy"}
     if not need <= set(result.columns):
         raise ValueError("measure needs the scene to sample density, velocity, temperature and pressure")
-    rows = [_measure_one(r, bulk_fraction, centre_exclusion) for r in result.members()]
+    rows = [_measure_one(r, bulk_fraction, centre_exclusion) for r in result.members(state=False)]
     stack = (lambda xs: np.stack(xs)) if result.ensemble_shape else (lambda xs: xs[0])  # noqa: E731
     vals = {k: np.asarray(stack([r[k] for r in rows]), dtype=float) for k in _VALUES}
     vals["replicates"] = {k: np.asarray(stack([r["replicates"][k] for r in rows]), dtype=float)

@@ -43,7 +43,7 @@ from .step import (SpeciesState, State, as_key, draw_tables, grow_budgets, init_
                    step_with_tables, table_budgets)
 
 __all__ = ["SimulationResult", "simulate", "resume", "load_result", "load_checkpoint", "member_keys",
-           "Throughput", "throughput", "CompileCounter", "CHECKPOINT_FORMAT"]
+           "Checkpoint", "Throughput", "throughput", "CompileCounter", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = "jaxcouette.dsmc.checkpoint/1"
 RESULT_FORMAT = "jaxcouette.dsmc.result/1"
@@ -80,33 +80,45 @@ def _mesh(devices):
     return jax.sharding.Mesh(np.asarray(devices, dtype=object), ("ensemble",))
 
 
-def _member_chunk(scene, budgets, state, acc, params, n_steps, sample):
-    """One member, ``n_steps`` steps from a position aligned to ``scene.sample_every``: every
-    ``sample_every``-th step samples into ``acc`` when ``sample`` (one copy of the step in the
-    program). Returns (state, acc, max event counts (S, 2))."""
-    every = scene.sample_every
+def _member_chunk(scene, budgets, state, acc, params, n_groups, group_len, sample):
+    """One member: ``n_groups`` groups of ``group_len`` steps; the last step of a group computes the
+    sampled sums, added to ``acc`` when ``sample``. Blocks use groups of ``sample_every`` steps; the
+    transient one group per chunk (its one discarded sampling step costs nothing). Two copies of
+    the step (plain, sampling): a single copy behind a ``lax.cond`` compiled ~30 % faster but ran
+    12 % slower. The particles move identically in both copies, so where the groups fall does not
+    change the trajectory. Returns (state, acc, max event counts (S, 2))."""
 
-    def body(i, carry):
-        st, acc, mx = carry
+    def advance(st, smp):
         tables = jax.lax.optimization_barrier(draw_tables(scene, budgets, st.key, st.step))
-        st, sums, cnt = step_with_tables(scene, params, st, tables, sample & ((i + 1) % every == 0))
-        return st, tuple(a + s for a, s in zip(acc, sums)), jnp.maximum(mx, cnt)
+        return step_with_tables(scene, params, st, tables, smp)
+
+    def plain(i, carry):
+        st, mx = carry
+        st, _, cnt = advance(st, False)
+        return st, jnp.maximum(mx, cnt)
+
+    def group(g, carry):
+        st, acc, mx = carry
+        st, mx = jax.lax.fori_loop(0, group_len - 1, plain, (st, mx))
+        st, sums, cnt = advance(st, True)
+        acc = tuple(a + jnp.where(sample, s, 0.0) for a, s in zip(acc, sums))
+        return st, acc, jnp.maximum(mx, cnt)
 
     mx0 = jnp.zeros((len(scene.species), 2), jnp.int32)
-    return jax.lax.fori_loop(0, n_steps, body, (state, acc, mx0))
+    return jax.lax.fori_loop(0, n_groups, group, (state, acc, mx0))
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2))
-def _chunk_program(scene, budgets, devices, state, acc, params, n_steps, sample):
-    body = jax.vmap(partial(_member_chunk, scene, budgets), in_axes=(0, 0, 0, None, None))
+def _chunk_program(scene, budgets, devices, state, acc, params, n_groups, group_len, sample):
+    body = jax.vmap(partial(_member_chunk, scene, budgets), in_axes=(0, 0, 0, None, None, None))
     if len(devices) == 1:
-        return body(state, acc, params, n_steps, sample)
+        return body(state, acc, params, n_groups, group_len, sample)
     P = jax.sharding.PartitionSpec
     e, r = P("ensemble"), P()
     # members never communicate: no collectives, so the varying-axis checks are not needed
-    sharded = jax.shard_map(body, mesh=_mesh(devices), in_specs=(e, e, e, r, r), out_specs=e,
+    sharded = jax.shard_map(body, mesh=_mesh(devices), in_specs=(e, e, e, r, r, r), out_specs=e,
                             check_vma=False)
-    return sharded(state, acc, params, n_steps, sample)
+    return sharded(state, acc, params, n_groups, group_len, sample)
 
 
 @partial(jax.jit, static_argnums=(0,))
@@ -161,20 +173,21 @@ class SimulationResult:
         """Particle-steps of all species and members."""
         return self.scene.total_particles * self.steps * self.params.ensemble_size
 
-    def member(self, i) -> "SimulationResult":
-        """Member ``i`` of an ensemble result, as a single-run result."""
+    def member(self, i, *, state=True) -> "SimulationResult":
+        """Member ``i`` of an ensemble result, as a single-run result (``state=False``: without the
+        particle state, which only a continuation needs)."""
         if not self.ensemble_shape:
             raise ValueError("member() needs an ensemble result")
-        st = None if self.state is None else jax.tree_util.tree_map(lambda x: x[i], self.state)
+        st = None if self.state is None or not state else jax.tree_util.tree_map(lambda x: x[i], self.state)
         return dataclasses.replace(
             self, params=self.params.member(i), sums={k: v[i] for k, v in self.sums.items()},
             state=st, key_data=None if self.key_data is None else self.key_data[i])
 
-    def members(self):
+    def members(self, *, state=True):
         """The single-run results of the members (or ``[self]`` for a single run)."""
         if not self.ensemble_shape:
             return [self]
-        return [self.member(i) for i in range(self.ensemble_shape[0])]
+        return [self.member(i, state=state) for i in range(self.ensemble_shape[0])]
 
     def settings(self) -> dict:
         return dict(scene=self.scene.to_dict(), params=self.params.to_dict(),
@@ -318,16 +331,18 @@ def _zeros_acc(scene, E):
 
 
 def _next_chunk(plan, position):
-    """(steps, sample) of the next chunk from ``position``: transient chunks (the first one short,
-    so that the event tables adapt early), then sampling chunks of whole sampling groups that never
-    cross a block boundary."""
+    """(steps, n_groups, group_len, sample) of the next chunk from ``position``: transient chunks
+    (one group; the first one short, so that the event tables adapt early), then sampling chunks
+    of whole sampling groups that never cross a block boundary."""
     if position < plan.transient:
-        return min(plan.transient - position, plan.chunk_steps if position else min(100, plan.chunk_steps)), False
+        n = min(plan.transient - position, plan.chunk_steps if position else min(100, plan.chunk_steps))
+        return n, 1, n, False
     into = (position - plan.transient) % plan.block_len
-    return min(plan.block_len - into, max(plan.every, (plan.chunk_steps // plan.every) * plan.every)), True
+    n = min(plan.block_len - into, max(plan.every, (plan.chunk_steps // plan.every) * plan.every))
+    return n, n // plan.every, plan.every, True
 
 
-def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_start, cc):
+def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_start):
     scene, plan = run.scene, run.plan
     E, jp = _device_params(run.params)
     particles = scene.species_particles
@@ -349,10 +364,10 @@ def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_st
             last_report[0] = now
 
     while run.position < plan.steps:
-        n, sample = _next_chunk(plan, run.position)
+        n, n_groups, group_len, sample = _next_chunk(plan, run.position)
         while True:
             st, acc, mx = _chunk_program(scene, run.budgets, devices, run.state, run.acc, jp,
-                                         np.int32(n), np.bool_(sample))
+                                         np.int32(n_groups), np.int32(group_len), np.bool_(sample))
             used = np.asarray(mx).max(axis=0)  # (S, 2) over members
             over = bool(np.any(used.max(axis=0) > np.asarray(run.budgets)))
             new = grow_budgets(run.budgets, used, particles)
@@ -376,7 +391,7 @@ def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_st
         report(label, force=run.position == plan.steps)
         if checkpoint is not None and run.position < plan.steps and (
                 time.perf_counter() - last_ckpt >= checkpoint_every):
-            _write_checkpoint(checkpoint, run, cc)
+            _write_checkpoint(checkpoint, run)
             last_ckpt = time.perf_counter()
     jax.block_until_ready(run.state)
 
@@ -449,7 +464,7 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
             st = st._replace(key=keys)
         run = _Run(scene, params, plan, st, _zeros_acc(scene, E), [], 0, budgets)
         _execute(run, devices=devs, progress=progress, checkpoint=checkpoint,
-                 checkpoint_every=checkpoint_every, t_start=t0, cc=cc)
+                 checkpoint_every=checkpoint_every, t_start=t0)
     res = _finish(run, devices=devs, t_start=t0, cc=cc, squeeze=squeeze)
     if checkpoint is not None and os.path.exists(checkpoint):
         os.remove(checkpoint)  # the run is complete: the result supersedes the restart file
@@ -457,7 +472,7 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
 
 
 # -------------------------------------------------------------------------------- checkpoints
-def _write_checkpoint(path, run: _Run, cc):
+def _write_checkpoint(path, run: _Run):
     scene, plan = run.scene, run.plan
     arrays = {f"params_{k}": np.asarray(v) for k, v in run.params._asdict().items()}
     arrays["key_data"] = np.asarray(jax.random.key_data(run.state.key))
@@ -530,7 +545,7 @@ def resume(path, *, progress=None, devices=None, checkpoint=True, checkpoint_eve
     t0 = time.perf_counter()
     with CompileCounter() as cc:
         _execute(run, devices=devs, progress=progress, checkpoint=ck,
-                 checkpoint_every=checkpoint_every, t_start=t0, cc=cc)
+                 checkpoint_every=checkpoint_every, t_start=t0)
     res = _finish(run, devices=devs, t_start=t0, cc=cc, squeeze=squeeze)
     res.metadata["resumed_from"] = dict(path=os.fspath(path), position=info["position"],
                                         written=meta.get("time"))
@@ -566,8 +581,8 @@ def throughput(scene: Scene, params: Params, *, steps: int = 200, key=0, devices
     E, jp = _device_params(params)
     keys = _member_key_array(key, params)
     every = scene.sample_every
-    call = lambda st, acc, b, n: _chunk_program(scene, b, devs, st, acc, jp, np.int32(n),  # noqa: E731
-                                                np.bool_(True))
+    call = lambda st, acc, b, n: _chunk_program(scene, b, devs, st, acc, jp,  # noqa: E731
+                                                np.int32(n // every), np.int32(every), np.bool_(True))
     with CompileCounter() as cc:
         st = _init_program(scene, jp, keys)
         acc = _zeros_acc(scene, E)

@@ -25,6 +25,7 @@ loop runs), :func:`single_step` (one step from a state, for inspection and tests
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple, Optional, Tuple
 
@@ -97,30 +98,67 @@ def _flow(scene, params, y):
     return params.wall_speed * y / params.length
 
 
+_BLOCKS = (("1",), ("x", "y", "z"), ("xx", "yy", "zz"), ("xy", "xz", "yz"), ("v2",), ("v2x", "v2y", "v2z"))
+
+
 def _columns(v, names):
-    """Per-particle moment columns ``names`` (see Scene.sample_columns) in float64 -> (N, k)."""
+    """Per-particle moment columns ``names`` (see Scene.sample_columns) in float64 -> (N, k).
+
+    Built from (N, 1) and (N, 3) blocks (stacking k separate columns into the minor axis cost ~1.5×
+    as much on CPU)."""
     v = v.astype(jnp.float64)
-    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
-    v2 = vx * vx + vy * vy + vz * vz
-    out = []
-    for c in names:
-        if c == "1":
-            out.append(jnp.ones_like(vx))
-        elif c in ("x", "y", "z"):
-            out.append(v[:, "xyz".index(c)])
-        elif c == "v2":
-            out.append(v2)
+    v2 = jnp.sum(v * v, axis=1, keepdims=True)
+    make = {("1",): lambda: jnp.ones_like(v2), ("x", "y", "z"): lambda: v,
+            ("xx", "yy", "zz"): lambda: v * v,
+            ("xy", "xz", "yz"): lambda: v[:, (0, 0, 1)] * v[:, (1, 2, 2)],
+            ("v2",): lambda: v2, ("v2x", "v2y", "v2z"): lambda: v2 * v}
+    single = {"1": lambda: jnp.ones_like(v2), "v2": lambda: v2}
+    out, i = [], 0
+    while i < len(names):
+        blk = next((b for b in _BLOCKS if tuple(names[i:i + len(b)]) == b), None)
+        if blk is not None:
+            out.append(make[blk]())
+            i += len(blk)
+            continue
+        c = names[i]
+        if c in single:
+            out.append(single[c]())
         elif c.startswith("v2"):
-            out.append(v2 * v[:, "xyz".index(c[2])])
+            out.append(v2 * v[:, "xyz".index(c[2])][:, None])
+        elif len(c) == 1:
+            out.append(v[:, "xyz".index(c)][:, None])
         else:
-            out.append(v[:, "xyz".index(c[0])] * v[:, "xyz".index(c[1])])
-    return jnp.stack(out, axis=1)
+            out.append((v[:, "xyz".index(c[0])] * v[:, "xyz".index(c[1])])[:, None])
+        i += 1
+    return jnp.concatenate(out, axis=1)
 
 
 def _cell_sums(w, idx, cells):
+    """Per-cell sums of the rows of ``w`` (N, k) over cell indices ``idx`` -> (cells, k)."""
     if cells == 1:
         return jnp.sum(w, axis=0, keepdims=True)
-    return jax.ops.segment_sum(w, idx, num_segments=cells)
+    return _segment_sum(cells)(w, idx)
+
+
+@functools.lru_cache(maxsize=None)
+def _segment_sum(cells):
+    """``segment_sum`` into ``cells`` segments whose batched form (an ensemble under ``vmap``) is one
+    flat segment sum over (member, cell) — XLA's batched scatter costs ~30 % more."""
+
+    @jax.custom_batching.custom_vmap
+    def seg(w, idx):
+        return jax.ops.segment_sum(w, idx, num_segments=cells)
+
+    @seg.def_vmap
+    def seg_batched(axis_size, in_batched, w, idx):
+        E = axis_size
+        w = w if in_batched[0] else jnp.broadcast_to(w, (E,) + w.shape)
+        idx = idx if in_batched[1] else jnp.broadcast_to(idx, (E,) + idx.shape)
+        flat = (idx + cells * jnp.arange(E, dtype=idx.dtype)[:, None]).reshape(-1)
+        out = _segment_sum(E * cells)(w.reshape((-1,) + w.shape[2:]), flat)
+        return out.reshape((E, cells) + w.shape[2:]), True
+
+    return seg
 
 
 _MOMENT_NAMES = ("1", "x", "y", "z", "v2")  # the columns the collision moments come from
@@ -268,15 +306,13 @@ def _stream(scene, params, s, sp: SpeciesState, table):
     return sp._replace(y=y, v=v), count
 
 
-def step_with_tables(scene, params, state: State, tables, sample):
+def step_with_tables(scene, params, state: State, tables, sample: bool):
     """One step using the event ``tables`` of ``state.step`` (the time loop's kernel).
 
-    ``sample``: a Python bool (True: return the sampled sums, False: None) or a traced bool (the
-    sums, or zeros, behind one ``lax.cond``: one copy of the step serves plain and sampling steps).
-    Returns ``(state, sums, counts)``: sums is a tuple of (C, k) float64 cell sums per species,
-    the average of the pre- and post-collision sums of ``scene.sample_columns``; counts (S, 2)
-    int32 are the collision/wall events per species. The particles move the same way whether or
-    not the step samples."""
+    Returns ``(state, sums, counts)``: sums (when ``sample``, else None) is a tuple of (C, k)
+    float64 cell sums per species, the average of the pre- and post-collision sums of
+    ``scene.sample_columns``; counts (S, 2) int32 are the collision/wall events per species. The
+    particles move the same way whether or not the step samples."""
     C = scene.ncells
     cols = scene.sample_columns
     names = _MOMENT_NAMES
@@ -292,16 +328,10 @@ def step_with_tables(scene, params, state: State, tables, sample):
     out = scene.operator.collide(scene, params, tuple(moments), tuple(views),
                                  tuple(coll[s] for s in range(len(views))))
 
-    def sampled(ops):
-        return tuple(0.5 * (_cell_sums(_columns(a, cols), i, C) + _cell_sums(_columns(b, cols), i, C))
-                     for a, b, i in zip(*ops))
-
-    ops = (tuple(v.c for v in views), out.c, tuple(v.cell for v in views))
-    if isinstance(sample, bool):
-        sums = sampled(ops) if sample else None
-    else:
-        zeros = tuple(jnp.zeros((C, len(cols)), jnp.float64) for _ in views)
-        sums = jax.lax.cond(sample, sampled, lambda ops: zeros, ops)
+    sums = None
+    if sample:  # one scatter per species: the pre- and post-collision columns added first
+        sums = tuple(_cell_sums(0.5 * (_columns(v.c, cols) + _columns(c, cols)), v.cell, C)
+                     for v, c in zip(views, out.c))
     species, counts = [], []
     for s, sp in enumerate(state.species):
         new = SpeciesState(sp.y, _frame(scene, params, sp.y, out.c[s], 1.0), out.aux[s])
