@@ -29,55 +29,29 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
 
 from jaxcouette import dsmc  # noqa: E402
 from jaxcouette.fit import FitData, fit_restitution, plot_fit  # noqa: E402
 from jaxcouette.metadata import jsonable, run_metadata  # noqa: E402
 
-NAMES = ("a", "gamma", "chi")
-
-
-def block_covariance(res, bulk_fraction=0.5):
-    """Delete-one-block jackknife covariance of the bulk (a, γ, χ) of a DSMC run.
-
-    A stop-gap until ``run_couette`` returns the covariances itself: ``measure`` on the result
-    with one time block removed gives the leave-one-out estimates.
-    """
-    B = res.blocks
-    reps = []
-    for b in range(B):
-        sums = {k: np.delete(np.asarray(v), b, axis=0) for k, v in res.sums.items()}
-        m = dsmc.measure(dataclasses.replace(res, sums=sums), bulk_fraction=bulk_fraction)
-        reps.append([m[k] for k in NAMES])
-    reps = np.asarray(reps)
-    dev = reps - reps.mean(0)
-    return (B - 1) / B * dev.T @ dev
-
-
 def run_dsmc(args):
+    """One DSMC ensemble over the wall speeds (one compiled program), cached per settings."""
     cache = os.path.join(args.out, "dsmc_cache.json")
     store = json.load(open(cache)) if os.path.exists(cache) else {}
-    rows = []
-    for U in args.speeds:
-        key = (f"U={U}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}_"
-               f"mu={args.mass_ratio}_seed={args.seed}")
-        if key not in store:
-            t = time.time()
-            r, res = dsmc.run_couette(alpha=args.alpha, wall_speed=float(U), length=args.length,
-                                      particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
-                                      key=args.seed, return_result=True)
-            row = {k: float(v) for k, v in r.items() if np.ndim(v) == 0 and np.isreal(v)}
-            C = block_covariance(res)
-            row.update(cov_a_gamma=float(C[0, 1]), cov_a_chi=float(C[0, 2]), cov_gamma_chi=float(C[1, 2]),
-                       wall_speed=float(U), mass_ratio=args.mass_ratio, alpha=args.alpha)
+    key = (f"U={args.speeds}_L={args.length}_N={args.particles}_steps={args.steps}_alpha={args.alpha}"
+           f"_mu={args.mass_ratio}_seed={args.seed}")
+    if key not in store:
+        t = time.time()
+        m = dsmc.run_couette(alpha=args.alpha, wall_speed=[float(U) for U in args.speeds], length=args.length,
+                             particles=args.particles, steps=args.steps, mass_ratio=args.mass_ratio,
+                             key=args.seed, progress=True)
+        store[key] = m.rows()
+        for U, r in zip(args.speeds, store[key]):
             print(f"DSMC U_w = {U}: a = {r['a']:.4f} ± {r['a_err']:.4f}, gamma = {r['gamma']:.4f} ± "
-                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}, corr(a, gamma) = "
-                  f"{C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]):+.2f}  ({time.time() - t:.0f} s)", flush=True)
-            store[key] = row
-            json.dump(store, open(cache, "w"), indent=1)
-        rows.append(store[key])
-    return rows
+                  f"{r['gamma_err']:.4f}, chi = {r['chi']:.4f} ± {r['chi_err']:.4f}")
+        print(f"DSMC ensemble of {len(args.speeds)} wall speeds: {time.time() - t:.0f} s")
+        json.dump(store, open(cache, "w"), indent=1)
+    return store[key]
 
 
 def summary(name, res, truth=None):

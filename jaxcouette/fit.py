@@ -204,15 +204,16 @@ class FitData:
         """FitData straight from DSMC measurements (duck-typed; see :data:`MEASUREMENT_FIELDS`).
 
         Args:
-            results: one measurement or a list of them: ``run_couette`` output (a dict today, a
-                ``Measurement`` pytree later: attribute or key access). Gas fields may carry a
+            results: one measurement or a list of them: a ``dsmc.run_couette`` ``Measurement``,
+                its ``rows()`` dicts, or any object/mapping with the fields (attribute or key access). Gas fields may carry a
                 leading ensemble axis E (several wall speeds in one run; flattened); impurity
                 fields may carry a trailing tracer axis K (several impurities in one run).
             tracer: which impurity when there is a K axis: an ``int`` index, or a ``float`` mass
                 ratio (matched against the run's ``mass_ratio`` settings).
             observables: subset of ``("gamma", "chi")`` to keep (default: every one present).
             mass_ratio, size_ratio: the impurity's μ, ω when the measurements do not carry them
-                (today's dicts do not); if both carry them they must agree.
+                as fields (``Measurement.rows()`` do; a ``Measurement`` keeps them in ``.params``,
+                which is not read: pass them); if both carry them they must agree.
 
         Returns:
             :class:`FitData` with a, a_err, the values, their errors and the a–γ, a–χ, γ–χ
@@ -288,7 +289,8 @@ def _field(res, key):
 def _plain(obj, name):
     if isinstance(obj, Mapping):
         return obj.get(name)
-    return getattr(obj, name, None)
+    v = getattr(obj, name, None)
+    return None if callable(v) else v  # a method of that name (Measurement.covariance) is no field
 
 
 def _read_measurement(res, idx, tracer, keep, mass_ratio, size_ratio):

@@ -3,7 +3,7 @@
 * the vmapped batch fit: identical to one-by-one fits, and the full coverage study (400 synthetic
   gas datasets, 1 % noise in a, 0.5 % in γ) for the profile and the effective-variance likelihoods;
 * joint γ + χ data with errors in a and covariances: coverage of α and α12;
-* DSMC -> FitData.from_measurements -> fit with the current ``run_couette``.
+* DSMC (an ensemble ``run_couette``) -> FitData.from_measurements -> fit.
 
 Binomial acceptance regions are two-sided 99 %: a correct ±1σ interval fails one of these checks
 with probability <= 1 %.
@@ -95,21 +95,27 @@ def test_joint_gamma_chi_coverage():
 
 
 def test_dsmc_measurements_to_fit():
-    """Real DSMC runs (the current run_couette) -> FitData.from_measurements -> fit of z and alpha."""
+    """Real DSMC (one ensemble run over three wall speeds) -> FitData.from_measurements -> fits of z
+    and alpha, with the jackknife a-gamma / a-chi covariances of the run carried into the fit."""
     from jaxcouette import dsmc
 
-    runs = [dsmc.run_couette(alpha=0.5, wall_speed=u, length=10 / 2**0.5, particles=4000, steps=3000, key=1,
-                             mass_ratio=2.0, progress=False) for u in (12.0, 20.0, 26.0)]
-    d = FitData.from_measurements(runs, mass_ratio=2.0)
-    assert d.a.shape == (3,) and d.a_err is not None and "no cov_a_gamma in the measurements: taken as 0" in d.notes
-    gas = FitData.from_measurements(runs, observables=("gamma",))
+    m = dsmc.run_couette(alpha=0.5, wall_speed=[12.0, 20.0, 26.0], length=10 / 2**0.5, particles=4000,
+                         steps=3000, key=1, mass_ratio=2.0, progress=False)
+    d = FitData.from_measurements(m, mass_ratio=2.0)
+    assert d.a.shape == (3,) and d.a_err is not None and not d.notes
+    np.testing.assert_array_equal(d.cov_a_gamma, np.asarray(m.cov_a_gamma))
+    assert np.all(np.abs(d.cov_a_gamma) <= d.a_err * d.gamma_err * (1 + 1e-12))  # |corr| <= 1
+    gas = FitData.from_measurements(m, observables=("gamma",))
     rz = fit_restitution(gas, params=("z",))
     assert rz.converged and rz.dof == 2 and np.isfinite(rz.loss) and 0 <= rz.p_value <= 1
-    assert rz.notes[0] == "no cov_a_gamma in the measurements: taken as 0"
-    # short runs: only a loose check that z is of the simulated size (z = 0.25 for gk, α = 0.5)
+    # short runs: only a loose check that z is of the simulated size (z = 0.25 for gk, alpha = 0.5)
     assert 0.1 < rz.params["z"] < 0.4
     rb = fit_restitution(d, params=("alpha",))
     assert rb.converged and rb.dof == 5 and rb.pulls.shape == (3, 2)
+    # the same data as a list of per-member rows (what a CSV/JSON round trip gives)
+    d2 = FitData.from_measurements(m.rows())
+    np.testing.assert_array_equal(d2.a, d.a)
+    np.testing.assert_array_equal(d2.cov_a_chi, d.cov_a_chi)
 
 
 def test_slope_is_the_implicit_derivative():
