@@ -318,7 +318,10 @@ def main(argv=None):
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    from . import cache
     from ._config import PrecisionError
+
+    cache.configure()  # the persistent compilation cache (jaxcouette.cache); JAXCOUETTE_CACHE_DIR=off disables it
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -327,7 +330,8 @@ def main(argv=None):
         if args.command is None:
             raise CLIError("missing command (figures, sweep, fit, simulate); see 'jaxcouette --help'")
         args.argv = argv
-        return args.func(args)
+        with cache.guard():
+            return args.func(args)
     except (CLIError, ValueError, PrecisionError) as e:
         msg = " ".join(str(e).split()) or type(e).__name__
         print(f"{PROG}: error: {msg}", file=sys.stderr)

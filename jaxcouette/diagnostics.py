@@ -10,6 +10,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from . import cache
 from ._config import is_concrete
 from ._validate import check_real
 from .critical import critical_safe
@@ -38,6 +39,7 @@ def gamma_iterations(a, *, alpha=None, z=None, model="gk", rule="default"):
     """γ(a) by the same bracket, start and stopping rules as :func:`jaxcouette.solve_gas`,
     returning the iteration count of every point (one program for the whole batch, no blocking).
     ``a`` must lie at or above a_c; arguments as :func:`~jaxcouette.solve_gas`."""
+    cache.configure()
     check_real("a", a, 0.0, None)
     zz = resolve_z(alpha, z, model, check=is_concrete(a, alpha, z))
     return _iterations(jnp.asarray(a, dtype=float), zz, get_rule(rule))

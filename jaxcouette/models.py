@@ -34,6 +34,7 @@ import math
 from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from ._validate import check_real
 
@@ -162,14 +163,18 @@ def resolve_z(alpha, z, model, *, check=True):
     """
     if (alpha is None) == (z is None):
         raise ValueError("give exactly one of alpha (restitution, in (0, 1]) or z (= zeta/nu >= 0)")
+    from ._config import is_concrete
+
+    xp = np if is_concrete(alpha, z) else jnp  # concrete: numpy on the host, no device program
     if z is None:
         m = get_model(model)
         check_real("alpha", alpha, 0.0, 1.0, lo_open=True, values=check)
-        alpha = jnp.asarray(alpha, dtype=float)
-        return jnp.where((alpha > 0) & (alpha <= 1), m.z(alpha), jnp.nan)
+        alpha = xp.asarray(alpha, dtype=float)
+        ok = (alpha > 0) & (alpha <= 1)
+        return xp.where(ok, xp.asarray(m.z(xp.where(ok, alpha, 0.5))), np.nan)
     check_real("z", z, 0.0, None, values=check)
-    z = jnp.asarray(z, dtype=float)
-    return jnp.where(z >= 0, z, jnp.nan)
+    z = xp.asarray(z, dtype=float)
+    return xp.where(z >= 0, z, np.nan)
 
 
 def impurity_rates(chi, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk"):
