@@ -18,16 +18,32 @@ with the same identities. With :math:`t = 1/(2\psi)` (:math:`= \theta^2` or :mat
 
     \Phi_2 = 2t(1-A),\quad \Psi_2 = t[(1+2t)A - 2t],\quad \Psi_4 = 4t^2(1+t) - 2t^2(3+2t)A .
 
-Numerics (THEORY §8.1, §8.3): for :math:`|\psi| < \psi_s = 0.01` a Horner evaluation of the
-asymptotic series (the same for both signs; 23–40 terms, cut where they fall below 1e-17 of the
-first); otherwise the closed forms, which then only ever see :math:`\theta \le 7.07` — so the
-cancellation of :math:`\sqrt\pi\theta\,\mathrm{erfcx}(\theta)-1` at large :math:`\theta` is never
-reached. Each branch receives a safe argument (the "double-where" trick), so neither values nor
-derivatives of any order pick up NaN from the branch that is not selected. erfcx is W. J. Cody's
-rational approximation (≤ 4.9e-16 on (0, 7.5]; ``jax.scipy.special.erfcx``: 1.0e-15). Measured
-errors (vs 30-digit mpmath, 300 ψ in [0.01, 10]): A ≤ 5.9e-16, Φ₂ ≤ 1.9e-14, Ψ₂ ≤ 1.2e-12,
-Ψ₄ ≤ 3.5e-11, worst just above the switch, where the closed forms cancel (Φ₂ = (1 − A)/ψ
-amplifies A's rounding by 1/ψ); A − 1 and Φ₂ − 1 inherit the same floor there.
+Numerics (THEORY §8.1, §8.3). Every average is formed from one evaluation per ψ, in one of three
+regions, each cancellation-free where it is used:
+
+* ψ ≥ 0 up to :data:`PSI_RATIONAL` ≈ 2.2756: a (14, 14) rational approximation of
+  :math:`B_2(\psi) = \langle\xi^4/(1+\psi\xi^2)\rangle` with positive coefficients (B₂ is a
+  Stieltjes function; fitted once against 40-digit mpmath, minimax relative error 2e-18 on
+  [0, 2.3]; evaluated in float64 to 9e-16), and from it, by the exact downward recursion
+  :math:`B_1 = 1-\psi B_2`, :math:`A = 1-\psi B_1`:
+  :math:`A-1 = -\psi(1-\psi B_2)`, :math:`\Phi_2-1 = -\psi B_2`,
+  :math:`\Psi_2 = ((1+\psi)B_2-1)/2`, :math:`\Psi_4 = B_2+\psi B_2'`. No term cancels, so
+  A − 1 and Φ₂ − 1 keep full relative accuracy for every small ψ — including just above the old
+  series switch ψ = 0.01, where the closed form Φ₂ − 1 = 2t(1 − A) − 1 lost two digits and
+  F₁,ₘ carried 2e-14..8e-14 relative errors.
+* ψ < 0, :math:`|\psi| <` :data:`PSI_SWITCH` = 0.01: the asymptotic series of B₂ (Horner, 40
+  terms, cut where they fall below 1e-17 of the first), with the same identities.
+* elsewhere the closed forms: for ψ ≥ PSI_RATIONAL (θ ≤ 0.46875) from Cody's small-x form of
+  erfcx (one rational, no exp·erfc product); for ψ ≤ −0.01 from Dawson's integral
+  (Cody–Paciorek–Thacher rationals, unrolled; in their two large-x regions A − 1 comes out
+  directly, without cancellation).
+
+Each branch receives a safe argument (the "double-where" trick), so neither values nor
+derivatives of any order pick up NaN from a branch that is not selected; derivatives are plain
+autodiff of the branch (A's closed form has a custom JVP in terms of A itself). Measured errors
+against 60-digit mpmath: ψ ≥ 0 A, Φ₂, Ψ₂ ≤ 1e-15, Ψ₄ ≤ 2e-15 (A − 1, Φ₂ − 1 relative ≤ 1e-15);
+ψ ≤ −0.01 as before (Φ₂ − 1 relative ≲ 3e-13 just below the switch, Ψ₄ ≲ 1e-12), ψ ∈ (−0.01, 0]
+series ≤ 1e-16.
 """
 from __future__ import annotations
 
@@ -37,11 +53,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax.scipy.special import dawsn
 
-__all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "erfcx", "PSI_SWITCH"]
+__all__ = ["gaussian_averages", "A_fn", "Phi2_fn", "Psi2_fn", "Psi4_fn", "sigma_kernel", "erfcx", "PSI_SWITCH",
+           "PSI_RATIONAL"]
 
-PSI_SWITCH = 0.01
+PSI_SWITCH = 0.01  # series on (-PSI_SWITCH, 0)
+PSI_RATIONAL = 0.5 / 0.46875**2  # rational B2 on [0, PSI_RATIONAL); above it Cody's small-x erfcx
 N_SERIES = 40
 _SQRT_PI = math.sqrt(math.pi)
 _INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
@@ -65,16 +82,22 @@ def _series(coef):
     return c[:n][::-1].copy()
 
 
-# Coefficients of the asymptotic series in (-psi)^k.
-_SERIES = {
-    "A": _series(lambda k: _dfact(2 * k - 1)),
-    "Phi2": _series(lambda k: _dfact(2 * k + 1)),
-    "Psi2": _series(lambda k: (k + 1) * _dfact(2 * k + 1)),
-    "Psi4": _series(lambda k: (k + 1) * _dfact(2 * k + 3)),
-    # A - 1 and Phi2 - 1 without the constant term (divided by x = -psi): no cancellation as psi -> 0
-    "Am1": _series(lambda k: _dfact(2 * k + 1)),
-    "Phi2m1": _series(lambda k: _dfact(2 * k + 3)),
-}
+# Coefficients of the asymptotic series of B2 = <xi^4/(1+psi xi^2)> in (-psi)^k: (2k+3)!!
+_SERIES_B2 = _series(lambda k: _dfact(2 * k + 3))
+
+# B2(psi) on [0, 2.3]: p(psi)/q(psi), positive coefficients (lowest order first), fitted with
+# Sanathanan-Koerner + Lawson iterations against 40-digit mpmath (max relative error 2e-18 at
+# the fit points; 9e-16 when evaluated in float64 by Horner, all terms positive)
+_B2_P = (3.0, 357.58248011784104, 17232.683609469335, 439128.51900825644, 6509679.3805602975, 58365153.45165563, 320140706.78684974, 1068241285.3912821, 2127582435.5750847, 2448255844.618632, 1547552709.637165, 495773367.74195164, 69753473.67771164, 3099449.8307537474, 42.163356104353895)
+_B2_Q = (1.0, 124.19416003928033, 6330.198670019548, 173995.3707514513, 2853969.187580871, 29243783.92678165, 190836621.6250041, 795552784.4191662, 2099242773.3055327, 3434510075.2574306, 3367929924.407516, 1878714709.2802012, 548692404.4039153, 72481031.08013554, 3102972.354792421)
+
+
+def _poly(coeffs_low_first, x):
+    """Horner evaluation of sum c_k x^k (coefficients lowest order first), unrolled."""
+    acc = jnp.full_like(x, coeffs_low_first[-1])
+    for c in coeffs_low_first[-2::-1]:
+        acc = acc * x + c
+    return acc
 
 
 def _horner(coeffs, x):
@@ -137,25 +160,114 @@ def erfcx(x):
     x = jnp.asarray(x, dtype=float)
     return jnp.where(x >= 0, _erfcx_pos(jnp.where(x >= 0, x, 1.0)), jnp.nan)
 
+# Dawson's integral D(x), x >= 0 (W. J. Cody, K. A. Paciorek, H. C. Thacher, Math. Comp. 24 (1970)
+# 171; the coefficients of Cephes' dawsn, as in jax.scipy.special.dawsn), unrolled Horner.
+# Region 1, x < 3.25: D = x P(x^2)/Q(x^2); regions 2 and 3: D = (1 + t R(t))/(2x), t = 1/x^2.
+_DAWSN_AN = (1.13681498971755972054e-11, 8.49262267667473811108e-10, 1.94434204175553054283e-8,
+             9.53151741254484363489e-7, 3.07828309874913200438e-6, 3.52513368520288738649e-4,
+             -8.50149846724410912031e-4, 4.22618223005546594270e-2, -9.17480371773452345351e-2,
+             9.99999999999999994612e-1)
+_DAWSN_AD = (2.40372073066762605484e-11, 1.48864681368493396752e-9, 5.21265281010541664570e-8,
+             1.27258478273186970203e-6, 2.32490249820789513991e-5, 3.25524741826057911661e-4,
+             3.48805814657162590916e-3, 2.79448531198828973716e-2, 1.58874241960120565368e-1,
+             5.74918629489320327824e-1, 1.00000000000000000539e0)
+_DAWSN_BN = (5.08955156417900903354e-1, -2.44754418142697847934e-1, 9.41512335303534411857e-2,
+             -2.18711255142039025206e-2, 3.66207612329569181322e-3, -4.23209114460388756528e-4,
+             3.59641304793896631888e-5, -2.14640351719968974225e-6, 9.10010780076391431042e-8,
+             -2.40274520828250956942e-9, 3.59233385440928410398e-11)
+_DAWSN_BD = (1.00000000000000000000e0, -6.31839869873368190192e-1, 2.36706788228248691528e-1,
+             -5.31806367003223277662e-2, 8.48041718586295374409e-3, -9.47996768486665330168e-4,
+             7.81025592944552338085e-5, -4.55875153252442634831e-6, 1.89100358111421846170e-7,
+             -4.91324691331920606875e-9, 7.18466403235734541950e-11)
+_DAWSN_CN = (-5.90592860534773254987e-1, 6.29235242724368800674e-1, -1.72858975380388136411e-1,
+             1.64837047825189632310e-2, -4.86827613020462700845e-4)
+_DAWSN_CD = (1.00000000000000000000e0, -2.69820057197544900361e0, 1.73270799045947845857e0,
+             -3.93708582281939493482e-1, 3.44278924041233391079e-2, -9.73655226040941223894e-4)
+
+
+def _dawson_A(x):
+    """(A, A - 1) = (2x D(x), 2x D(x) - 1) for x > 0; A - 1 = t R(t) without cancellation for x >= 3.25."""
+    r1 = x < 3.25
+    r2 = (~r1) & (x < 6.25)
+    x1 = jnp.where(r1, x, 1.0)
+    y1 = x1 * x1
+    A1 = 2.0 * y1 * _horner(_DAWSN_AN, y1) / _horner(_DAWSN_AD, y1)
+    xt = jnp.where(r1, 4.0, x)
+    t = 1.0 / (xt * xt)
+    t2 = jnp.where(r2, t, 1.0 / 49.0)
+    t3 = jnp.where(r2 | r1, 1.0 / 49.0, t)
+    m2 = t2 * _horner(_DAWSN_BN, t2) / _horner(_DAWSN_BD, t2)
+    m3 = t3 * _horner(_DAWSN_CN, t3) / _horner(_DAWSN_CD, t3)
+    Am1 = jnp.where(r1, A1 - 1.0, jnp.where(r2, m2, m3))
+    return jnp.where(r1, A1, 1.0 + Am1), Am1
+
+
+
+def _erfcx_small(x):
+    """Cody's |x| <= 0.46875 form e^{x²}(1 - x P(x²)/Q(x²)) (x must lie there)."""
+    ysq = x * x
+    num, den = _CODY_A[4] * ysq, ysq
+    for i in range(3):
+        num, den = (num + _CODY_A[i]) * ysq, (den + _CODY_B[i]) * ysq
+    return jnp.exp(ysq) * (1.0 - x * (num + _CODY_A[3]) / (den + _CODY_B[3]))
+
 
 @jax.custom_jvp
 def _A_closed(psi):
-    """A(psi) from erfcx (psi > 0) or Dawson (psi < 0); psi must be bounded away from 0.
+    """(A, A − 1) at ψ ≥ PSI_RATIONAL (Cody's small-x erfcx) or ψ ≤ −PSI_SWITCH (Dawson).
 
-    Its derivative A' = -Psi2 = -t[(1+2t)A - 2t], t = 1/(2 psi), is written in terms of A itself,
-    so derivatives of any order cost no further erfcx/dawsn evaluations (and compile small).
+    The derivative A' = -Psi2 = -t[(1+2t)A - 2t], t = 1/(2 psi), is written in terms of A itself,
+    so derivatives of any order cost no further special-function evaluations (and compile small).
     """
-    # θ = (2|ψ|)^{-1/2} is a valid argument of both erfcx and dawsn: no guarding needed
+    # θ = (2|ψ|)^{-1/2}: ≤ 0.46875 for the erfcx side, ≤ 7.07 for the Dawson side
     theta = lax.rsqrt(2.0 * jnp.abs(psi))
-    return theta * jnp.where(psi > 0, _SQRT_PI * _erfcx_pos(theta), 2.0 * dawsn(theta))
+    pos = psi > 0
+
+    def erfcx_side(th):
+        A = _SQRT_PI * th * _erfcx_small(th)
+        return A, A - 1.0
+
+    Ap, Am1p = erfcx_side(jnp.where(pos, theta, 0.25))
+    An, Am1n = _dawson_A(jnp.where(pos, 1.0, theta))
+    return jnp.where(pos, Ap, An), jnp.where(pos, Am1p, Am1n)
 
 
 @_A_closed.defjvp
 def _A_closed_jvp(primals, tangents):
     (psi,), (dpsi,) = primals, tangents
-    A = _A_closed(psi)
+    A, Am1 = _A_closed(psi)
     t = 0.5 / psi
-    return A, -t * ((1.0 + 2.0 * t) * A - 2.0 * t) * dpsi
+    dA = -t * (A + 2.0 * t * Am1) * dpsi  # -Ψ₂ dψ, Ψ₂ = t[(1+2t)A - 2t] = t(A + 2t(A-1))
+    return (A, Am1), (dA, dA)
+
+
+_NAMES = ("A", "Phi2", "Psi2", "Psi4", "Am1", "Phi2m1")
+
+
+def _b2(psi, need_derivative):
+    """(B2, B2') on [0, PSI_RATIONAL) (rational) and (-PSI_SWITCH, 0) (series); psi already safe.
+
+    Both branches are evaluated and selected elementwise: a per-block ``lax.cond`` on the sign
+    (only the rational or only the series where a block's ψ share the sign) was measured too — no
+    gain at the solvers' block size on this CPU, and ~40 % more traced/lowered ops per program."""
+    def rat(p):
+        p = jnp.maximum(p, 0.0)
+        return _poly(_B2_P, p) / _poly(_B2_Q, p)
+
+    def ser(p):
+        return _horner(_SERIES_B2, -jnp.minimum(p, 0.0))
+
+    def with_d(f):
+        if need_derivative:
+            return lambda p: jax.jvp(f, (p,), (jnp.ones_like(p),))
+        return lambda p: (f(p), jnp.zeros_like(p))
+
+    pos = psi >= 0
+    vp = with_d(rat)(psi)
+    vn = with_d(ser)(psi)
+    B2 = jnp.where(pos, vp[0], vn[0])
+    dB2 = jnp.where(pos, vp[1], vn[1]) if need_derivative else None
+    return B2, dB2
 
 
 def gaussian_averages(psi, which=("A",)):
@@ -163,42 +275,38 @@ def gaussian_averages(psi, which=("A",)):
 
     ``"Am1"`` and ``"Phi2m1"`` give A − 1 and Φ₂ − 1 to full relative accuracy as ψ → 0 (the
     integrands of the F functions). Returns a tuple in the order of ``which``. Exact at ``psi = 0``
-    (1, 1, 1, 3; 0, 0).
+    (1, 1, 1, 3; 0, 0). All requested averages share one evaluation per ψ (module docstring).
     """
+    for name in which:
+        if name not in _NAMES:
+            raise ValueError(f"unknown Gaussian average {name!r}")
     psi = jnp.asarray(psi)
-    small = jnp.abs(psi) < PSI_SWITCH
-    psi_ser = jnp.where(small, psi, 0.0)
-    psi_cf = jnp.where(small, 1.0, psi)
-    A_cf = _A_closed(psi_cf)
-    t = 0.5 / psi_cf
-    closed = {}
-
-    def cf(name):
-        if name not in closed:
-            if name == "A":
-                closed[name] = A_cf
-            elif name == "Am1":
-                closed[name] = A_cf - 1.0
-            elif name == "Phi2m1":
-                closed[name] = 2.0 * t * (1.0 - A_cf) - 1.0
-            elif name == "Phi2":
-                closed[name] = 2.0 * t * (1.0 - A_cf)
-            elif name == "Psi2":
-                closed[name] = t * ((1.0 + 2.0 * t) * A_cf - 2.0 * t)
-            elif name == "Psi4":
-                closed[name] = 4.0 * t**2 * (1.0 + t) - 2.0 * t**2 * (3.0 + 2.0 * t) * A_cf
-            else:
-                raise ValueError(f"unknown Gaussian average {name!r}")
-        return closed[name]
-
-    x = -psi_ser
-
-    def series(name):
-        if name in ("Am1", "Phi2m1"):
-            return x * _horner(_SERIES[name], x)
-        return _horner(_SERIES[name], x)
-
-    return tuple(jnp.where(small, series(n), cf(n)) for n in which)
+    near = (psi < PSI_RATIONAL) & (psi > -PSI_SWITCH)
+    # --- rational / series region: everything from B2 (and B2' for Psi4)
+    pb = jnp.where(near, psi, 0.0)
+    B2, dB2 = _b2(pb, "Psi4" in which)
+    near_vals = {
+        "Am1": -pb * (1.0 - pb * B2),
+        "Phi2m1": -pb * B2,
+        "Psi2": 0.5 * ((1.0 + pb) * B2 - 1.0),
+    }
+    near_vals["A"] = 1.0 + near_vals["Am1"]
+    near_vals["Phi2"] = 1.0 - pb * B2
+    if dB2 is not None:
+        near_vals["Psi4"] = B2 + pb * dB2
+    # --- closed forms
+    pc = jnp.where(near, jnp.where(psi >= 0, 2.0 * PSI_RATIONAL, -2.0 * PSI_SWITCH), psi)
+    A, Am1 = _A_closed(pc)
+    t = 0.5 / pc
+    far_vals = {
+        "A": A,
+        "Am1": Am1,
+        "Phi2": -2.0 * t * Am1,
+        "Phi2m1": -2.0 * t * Am1 - 1.0,
+        "Psi2": t * (A + 2.0 * t * Am1),
+        "Psi4": 4.0 * t**2 * (1.0 + t) - 2.0 * t**2 * (3.0 + 2.0 * t) * A,
+    }
+    return tuple(jnp.where(near, near_vals[n], far_vals[n]) for n in which)
 
 
 def A_fn(psi):

@@ -229,3 +229,15 @@ def test_log_trapezoid_no_scale_error(n):
     r = mpF(0, 4, 1.0, 0.5)
     v = float(jc.F0m(1.0, 0.5, 4, rule=jc.LogTrapezoid(n)))
     assert abs(v - r) <= 1e-15 * abs(r), abs(v - r) / abs(r)
+
+
+@pytest.mark.parametrize("y", [0.006, 0.01, 0.015])
+def test_F1m_small_y_just_above_the_old_series_switch(y):
+    """F₁,ₘ at small y > 0 (most nodes at 0.005 ≲ ψ ≲ 0.1): formerly Φ₂ − 1 = 2t(1 − A) − 1 cancelled
+    there (2e-14..8e-14 relative, regression); now Φ₂ − 1 = −ψB₂ from the rational B₂ (no
+    cancellation). Measured after: ≤ 1.0e-15 for y ∈ [0.003, 0.1], z ∈ {0, 0.25}, m ∈ {0, 2};
+    tolerance 3e-15 (before: 3e-14..7e-14 at these points, so the test fails on the old forms)."""
+    for m in (0, 2):
+        want = mpref.F_float_mp(1, m, y, 0.25)
+        got = float(jc.F1m(y, 0.25, m))
+        assert abs(got / want - 1) <= 3e-15, (y, m, got, want)
