@@ -30,12 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._batching import bucket_size
+from . import cache
+from ._batching import bucket_size, host
 from ._config import is_concrete
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result
-from .roots import golden_min
+from .roots import newton_bisect
 from .trace import a2_of_gamma, slope_at_threshold, threshold_a2
 
 __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_point", "critical_core",
@@ -44,8 +45,7 @@ __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_poin
 # Critical-point scan: geometric grid of gamma in [-G_MAX(z), -G_MIN].
 _SCAN_POINTS = 96
 _G_MIN = 1e-4
-_GOLDEN_ITERS = 48  # golden-section steps: bracket / 1e10
-_CRITICAL_NEWTON = 3  # then Newton steps on ∂γ a² = 0 (or a² = 0)
+_CRITICAL_NEWTON = 40  # iteration budget of the safeguarded Newton on ∂γ a² = 0 (or a² = 0)
 
 
 class CriticalPoint(NamedTuple):
@@ -75,7 +75,7 @@ def safe_sqrt(x):
 
 # ----------------------------------------------------------------------------- the search
 def _search(z, rule):
-    """(γ_c, a_c², a2_zero as 0./1.) by a geometric scan, golden section and Newton refinement."""
+    """(γ_c, a_c², a2_zero as 0./1.) by a geometric scan and a safeguarded Newton refinement."""
     z = jnp.asarray(z, dtype=float)
     g_max = 0.3 + z**2
     t = jnp.asarray(np.linspace(0.0, 1.0, _SCAN_POINTS))
@@ -95,29 +95,18 @@ def _search(z, rule):
     hi_zero = take(g_prev, k)
     hi_min = take(g_prev, jnp.maximum(k - 1, 0))
     hi_min = jnp.where(k >= 2, take(grid, jnp.maximum(k - 2, 0)), hi_min)
-    # One golden-section search serves both cases: the minimum of a² (kind "min"), or the zero
-    # γ0 of a² as the minimum of |a²| on its sign-change bracket (kind "zero").
+    # One safeguarded Newton iteration serves both cases: on a² = 0 over its sign-change bracket
+    # (kind "zero"), or on the stationarity condition ∂γ a² = 0 over the bracket of the minimum
+    # (kind "min"; ∂γ a² < 0 below γ_c, > 0 above). Newton brings either to rounding level (a
+    # golden-section search on a² itself would stop at ~sqrt(eps) of a flat minimum).
     hi = jnp.where(is_zero, hi_zero, hi_min)
-
-    def h(g):
-        lift = lambda x: x[..., None] if g.ndim > x.ndim else x  # noqa: E731
-        v = a2_of_gamma(g, lift(z), rule)
-        return jnp.where(lift(is_zero), jnp.abs(v), v)
-
-    g_best, _ = golden_min(h, lo, hi, iters=_GOLDEN_ITERS)
-    # Comparing values locates the minimum of a flat function only to ~sqrt(eps) (1e-9 in γ_c):
-    # Newton on the stationarity condition ∂γ a² = 0 (kind "min") or on a² = 0 (kind "zero"),
-    # started from the golden-section estimate, brings either to rounding level.
     a2_fn = lambda g: a2_of_gamma(g, z, rule)  # noqa: E731
 
-    def newton(_, g):
-        one = jnp.ones_like(g)
-        (v, s), (_, ds) = jax.jvp(lambda x: jax.jvp(a2_fn, (x,), (one,)), (g,), (one,))
-        num, den = jnp.where(is_zero, v, s), jnp.where(is_zero, s, ds)
-        step = jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
-        return jnp.clip(g - step, lo, hi)
+    def target(g):
+        v, s = jax.jvp(a2_fn, (g,), (jnp.ones_like(g),))
+        return jnp.where(is_zero, v, s)
 
-    g_best = jax.lax.fori_loop(0, _CRITICAL_NEWTON, newton, g_best)
+    g_best = newton_bisect(target, lo, hi, 0.5 * (lo + hi), max_iter=_CRITICAL_NEWTON)
     a2_best = jnp.where(is_zero, 0.0, a2_fn(g_best))
     gc = jnp.where(found, g_best, -g_max)
     a2c = jnp.where(is_zero | ~found, 0.0, a2_best)
@@ -164,25 +153,37 @@ def critical_safe(z, rule):
 _critical_safe_jit = jax.jit(critical_safe, static_argnums=1)
 
 
+_CRITICAL_MEMO: dict = {}
+
+
 def critical_for(z, rule):
-    """(γ_c, a_c², kind) for concrete ``z`` (any shape), computed once per distinct value.
+    """(γ_c, a_c², kind) for concrete ``z`` (any shape) as numpy arrays, computed once per distinct value.
 
     A sweep in a at fixed z, or a grid a × α, then pays for as many critical points as there are
     distinct z — not one per point — and the search compiles once per bucket of distinct values,
-    separately from (and shared by) every solve program. Returns concrete arrays (no derivative:
-    concrete calls are never differentiated).
+    separately from (and shared by) every solve program. Values already computed in this process
+    (any earlier call, gas or impurity) are not computed again. No derivative: concrete calls are
+    never differentiated.
     """
-    z = np.asarray(z, dtype=float)
+    z = host(z)
+    r = get_rule(rule)
     flat = z.ravel()
     if flat.size == 0:
-        e = jnp.zeros(z.shape)
+        e = np.zeros(z.shape)
         return e, e, e
     zu, inv = np.unique(flat, return_inverse=True)
-    nb = bucket_size(zu.size)
-    zp = np.concatenate([zu, np.full(nb - zu.size, zu[-1])])
-    out = _critical_safe_jit(jnp.asarray(zp), get_rule(rule))
-    take = lambda v: jnp.asarray(np.asarray(v)[: zu.size][inv.ravel()].reshape(z.shape))  # noqa: E731
-    return tuple(take(v) for v in out)
+    key = lambda v: (r, float(v) if np.isfinite(v) else repr(float(v)))  # noqa: E731 - NaN != NaN
+    missing = [v for v in zu if key(v) not in _CRITICAL_MEMO]
+    if missing:
+        zm = np.asarray(missing)
+        nb = bucket_size(zm.size)
+        zp = np.concatenate([zm, np.full(nb - zm.size, zm[-1])])
+        with cache.guard():
+            out = [np.asarray(v) for v in _critical_safe_jit(zp, r)]
+        for i, v in enumerate(zm):
+            _CRITICAL_MEMO[key(v)] = tuple(float(o[i]) for o in out)
+    vals = np.array([_CRITICAL_MEMO[key(v)] for v in zu])  # (distinct z, 3)
+    return tuple(vals[inv.ravel(), j].reshape(z.shape) for j in range(3))
 
 
 # ----------------------------------------------------------------------------- public
@@ -204,6 +205,7 @@ def threshold_shear(*, alpha=None, z=None, model="gk"):
 def threshold_slope(*, alpha=None, z=None, model="gk", rule="default"):
     r""":math:`S_{th} = d(a^2)/d\gamma` at γ = 0 (= 5 at z = 0; THEORY §5.3); arguments as
     :func:`threshold_shear`, ``rule`` the quadrature level."""
+    cache.configure()
     zz = resolve_z(alpha, z, model, check=is_concrete(alpha, z))
     return slope_at_threshold(zz, get_rule(rule))
 
@@ -217,13 +219,21 @@ def critical_point(*, alpha=None, z=None, model="gk", rule="default"):
     For z = 0 there is no γ < 0 branch: (0, 0). ``gamma_c`` and ``a_c`` are differentiable in
     alpha/z (implicit rules of the module docstring). Arguments as :func:`threshold_shear`.
     """
+    cache.configure()
     concrete = is_concrete(alpha, z)
     zz = resolve_z(alpha, z, model, check=concrete)
     r = get_rule(rule)
-    if concrete:  # the program solve_gas and solve_impurity use too (compiled once)
+    if concrete:  # the program solve_gas and solve_impurity use too (compiled once); the rest on the host
         gc, a2c, kind = critical_for(zz, r)
-    else:
-        gc, a2c, kind = critical_safe(zz, r)
+        zz = host(zz)
+        bad = ~np.isfinite(zz)
+        nan = lambda v: np.where(bad, np.nan, v)  # noqa: E731
+        res = np.where(bad, int(Result.INVALID_INPUT), int(Result.SUCCESS)).astype(np.int32)
+        out = CriticalPoint(z=zz, a_th=np.sqrt(1.5 * zz * (1.0 + zz) ** 2), gamma_c=nan(gc),
+                            a_c=nan(np.sqrt(np.maximum(a2c, 0.0))), a2_zero=(kind == 1.0) & ~bad, result=res,
+                            converged=res == Result.SUCCESS)
+        return CriticalPoint(*(jax.device_put(np.asarray(v)) for v in out))
+    gc, a2c, kind = critical_safe(zz, r)
     bad = ~jnp.isfinite(zz)
     nan = lambda v: jnp.where(bad, jnp.nan, v)  # noqa: E731
     result = jnp.where(bad, Result.INVALID_INPUT, Result.SUCCESS).astype(jnp.int32)

@@ -30,11 +30,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import cache
 from ._batching import bucketed, chunked
 from ._config import is_concrete
 from ._validate import check_real, choice
 from .critical import critical_for, critical_safe, safe_sqrt
-from .ffunctions import f_moments, heat_flux_core
+from .ffunctions import node_integrals
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result, explain
@@ -109,15 +110,17 @@ class GasRheology(NamedTuple):
 
 
 # ----------------------------------------------------------------------------- rheology
-def rheology_core(gamma, a, z, rule):
-    """:class:`GasRheology` at (γ, a, z) (unchecked, traceable; inputs broadcast)."""
+def rheology_core(gamma, a, z, rule, z_nonneg=False):
+    """:class:`GasRheology` at (γ, a, z) (unchecked, traceable; inputs broadcast). ``z_nonneg``: the
+    caller guarantees z >= 0 (the gas), so the heat flux never needs its own nodes."""
     rule = get_rule(rule)
     gamma, a, z = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (gamma, a, z)))
-    F0, F1, imag = f_moments(gamma, z, (0,), (0, 1, 2), rule=rule, imag=True)
+    ni = node_integrals(gamma, z, rule, (0,), (0, 1, 2), imag=True, heat_a=a,  # one node evaluation
+                        own_heat_nodes=not z_nonneg)
+    F0, F1, imag, (Qy, Qx) = ni["F0"], ni["F1"], ni["imag"], ni["Q"]
     b = 1.0 + z
     F00, F10, F11, F12 = F0[..., 0], F1[..., 0], F1[..., 1], F1[..., 2]
     G00, G10, G11, G12 = 1 / b + F00, 1 / b + F10, 1 / b**2 + F11, 2 / b**3 + F12
-    Qy, Qx = heat_flux_core(gamma, z, a, rule)
     M = F00 - F10
     amb = jnp.where(gamma < 0, imag / jnp.abs(jnp.where(F00 == 0, 1.0, F00)), 0.0)
     return GasRheology(
@@ -141,16 +144,18 @@ def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
     ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`;
     γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
     """
+    cache.configure()
     concrete = is_concrete(gamma, a, alpha, z)
     check_real("gamma", gamma)
     check_real("a", a)
     zz = resolve_z(alpha, z, model, check=concrete)
-    return rheology_core(gamma, a, zz, get_rule(rule))
+    return rheology_core(gamma, a, zz, get_rule(rule), z_nonneg=True)
 
 
 def gas_a2(gamma, *, alpha=None, z=None, model="gk", rule="default"):
     r"""Explicit :math:`a^2(\gamma; z)` of the trace condition (THEORY §5.2); any real γ;
     ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`."""
+    cache.configure()
     concrete = is_concrete(gamma, alpha, z)
     check_real("gamma", gamma)
     zz = resolve_z(alpha, z, model, check=concrete)
@@ -175,22 +180,14 @@ def gamma_bracket(a, z, gc, rule):
     upper = a2 >= ath2
     nodes = a2_nodes(z, rule)
     f = lambda g: a2_from_nodes(g, z, nodes) - a2  # noqa: E731
-    # upper branch: [0, hi] with hi = (a² − a_th²)/3, which brackets by the slope bound above;
-    # otherwise hi is doubled until f(hi) >= 0 (evaluations only for elements that need it).
+    # upper branch: [0, hi] with hi = (a² − a_th²)/3, which brackets by the slope bound above.
+    # Outside that range the bracket is left open (hi = 1e30): a²(γ) is increasing and concave on
+    # γ >= 0, so Newton from the linear start below the root climbs to it monotonically and never
+    # needs the upper end (no bracket-growing loop: one residual program fewer per solve).
     hi0 = jnp.maximum((a2 - ath2) / 3.0, 1e-3)
     unsure = upper & ((hi0 > _SLOPE_SAFE_G) | (z > _SLOPE_SAFE_Z))
-
-    def grow(state):
-        i, lo, hi, short = state
-        short = short & (f(hi) < 0)
-        return i + 1, jnp.where(short, hi, lo), jnp.where(short, 2.0 * hi, hi), short
-
-    def need(state):
-        return (state[0] < 60) & jnp.any(state[3])
-
-    _, lo_up, hi_up, _ = jax.lax.while_loop(need, grow, (0, jnp.zeros_like(a2), hi0, unsure))
-    lo = jnp.where(upper, lo_up, gc)
-    hi = jnp.where(upper, hi_up, 0.0)
+    lo = jnp.where(upper, 0.0, gc)
+    hi = jnp.where(upper, jnp.where(unsure, 1e30, hi0), 0.0)
     x0 = (a2 - ath2) / slope_at_threshold_closed(z)
     # residual at rounding level: a² and the F sums are O(max(a², a_th², 1)) with ~1e-16 errors
     ftol = 2e-16 * jnp.maximum(jnp.maximum(a2, ath2), 1.0)
@@ -228,7 +225,7 @@ def _gas_block(a, z, gc, a2c, rule):
     poison = jnp.where(valid, 0.0, jnp.nan)
     gamma = jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
     g_safe = jnp.where(jnp.isfinite(gamma), gamma, 0.0)
-    rh = rheology_core(g_safe, a_safe, z_safe, rule)
+    rh = rheology_core(g_safe, a_safe, z_safe, rule, z_nonneg=True)
     ok = jnp.isfinite(gamma)
     # trace condition Λ = 1 at the root (|Λ - 1| ~ rounding; 1e-12 leaves room for large a)
     tight = jnp.abs(rh.trace_residual) <= 1e-12 * jnp.maximum(1.0, a_safe**2)
@@ -263,7 +260,8 @@ def gas_with_critical(a, z, gc, a2c, rule):
     return chunked(functools.partial(_gas_block, rule=rule), (a, z, gc, a2c))
 
 
-_solve_gas_given_critical = jax.jit(gas_with_critical, static_argnums=4)
+# the program of every concrete gas solve (solve_gas, and the gas part of solve_impurity)
+solve_gas_given_critical = jax.jit(gas_with_critical, static_argnums=4)
 
 
 def solve_gas_traced(a, z, rule):
@@ -312,6 +310,7 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     a < a_c gives NaN and ``BELOW_CRITICAL``; nothing hangs (all loops have fixed budgets).
     """
     choice("errors", errors, ("raise", "nan"))
+    cache.configure()
     concrete = is_concrete(a, alpha, z)
     check = concrete and errors == "raise"
     check_real("a", a, 0.0, None, values=check)
@@ -319,7 +318,7 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     r = get_rule(rule)
     if concrete:
         gc, a2c, _ = critical_for(zz, r)
-        sol = bucketed(_solve_gas_given_critical, (a, zz, gc, a2c), r)
+        sol = bucketed(solve_gas_given_critical, (a, zz, gc, a2c), r)
     else:
         sol = _solve_gas_core(a, zz, r)
     if check:

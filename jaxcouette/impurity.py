@@ -35,12 +35,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._batching import bucketed, chunked, lift_to
+from . import cache
+from ._batching import bucketed, chunked, host, lift_to
 from ._config import is_concrete
 from ._validate import check_real, choice
 from .critical import critical_for, critical_safe
 from .ffunctions import f_moments
-from .gas import GasSolution, gas_with_critical, raise_first_failure, rheology_core
+from .gas import GasSolution, gas_with_critical, raise_first_failure, rheology_core, solve_gas_given_critical
 from .models import get_model
 from .quadrature import get_rule
 from .result import Result
@@ -50,9 +51,6 @@ __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
 
 # log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
 _CHI_SPAN = 1e4
-# bracket scan in log χ: quadrature rule and the padding of the bracket it returns
-_SCAN_RULE = get_rule("fast")
-_SCAN_PAD = 1e-3
 
 
 class ImpuritySolution(NamedTuple):
@@ -108,6 +106,7 @@ def impurity_residual(chi, *, a, gamma, alpha, alpha12=None, mass_ratio, size_ra
     r"""The χ equation's residual :math:`R(\chi) = \chi/\tau - \Lambda(\tilde a,\tilde\gamma,\tilde z)`
     at a gas state (a, γ) (THEORY §7.3); −inf where β + z₁ <= 0 (inadmissible). ``alpha12``
     defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`."""
+    cache.configure()
     m = get_model(model)
     alpha12 = alpha if alpha12 is None else alpha12
     _check_impurity_inputs(is_concrete(chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio), a=a,
@@ -156,9 +155,7 @@ def _chi_solve(params, model, rule):
 
     1. χ₀ from the F-free equation R₀(χ) = χ/τ − 1/(1+z̃) − (2/3)ã²/(1+z̃)³ (R at γ̃ = 0, exact at
        threshold; a cheap 64-point scan + Newton).
-    2. R on χ₀·e^{±(0.05, 0.2, 0.6, 2, 6, 40)} (clipped to the interval, so the ends are always
-       included), evaluated with the 64-node "fast" rule: first − → + sign change; the bracket is
-       padded by 1e-3 in log χ, then Newton–bisection with ``rule`` from the secant point.
+    2. Newton–bisection with ``rule`` on the admissible log-χ interval, started at χ₀.
     """
     a, gamma, alpha, alpha12, mu, omega = params
     u_lo, u_hi = _chi_bounds(params, model)
@@ -176,19 +173,12 @@ def _chi_solve(params, model, rule):
     u0 = newton_bisect(R0, lo0, hi0, 0.5 * (lo0 + hi0))
     u0 = jnp.where(found0, u0, 0.0)
 
-    f = lambda u: _residual_core(jnp.exp(u), params, model, rule)
-    offs = np.array([-40.0, -6.0, -2.0, -0.6, -0.2, -0.05, 0.0, 0.05, 0.2, 0.6, 2.0, 6.0, 40.0])
-    loc = jnp.clip(u0[..., None] + jnp.asarray(offs), u_lo[..., None], u_hi[..., None])
-    p_b = lambda grid: tuple(jnp.broadcast_to(p[..., None], grid.shape) for p in params)
-    # The scan only locates the bracket: it runs on the cheap "fast" rule (its F error, <= 2.5e-5,
-    # moves the root by far less than the padding below); the root itself uses `rule`.
-    R_scan = _residual_core(jnp.exp(loc), p_b(loc), model, _SCAN_RULE)
-    lo, hi, flo, fhi, found = _first_sign_change(loc, R_scan)
-    x0 = lo - flo * (hi - lo) / (fhi - flo)
-    x0 = jnp.where(jnp.isfinite(x0), x0, 0.5 * (lo + hi))
-    lo = jnp.maximum(lo - _SCAN_PAD, u_lo)
-    hi = jnp.minimum(hi + _SCAN_PAD, u_hi)
-    u = newton_bisect(f, lo, hi, x0)
+    # 2. Newton–bisection with ``rule`` on the whole admissible interval, from χ₀ (R is increasing
+    # in log χ: χ/τ grows, Λ falls); no bracket scan: one residual program per iteration. A root
+    # at an end of the interval is no root (NO_ADMISSIBLE_CHI).
+    f = lambda u: _residual_core(jnp.exp(u), params, model, rule)  # noqa: E731
+    u = newton_bisect(f, u_lo, u_hi, u0)
+    found = jnp.isfinite(u) & (u - u_lo > 1e-9) & (u_hi - u > 1e-9)
     return jnp.where(found, jnp.exp(u), jnp.nan)
 
 
@@ -196,11 +186,19 @@ def _chi_residual(chi, params, model, rule):
     return _residual_core(chi, params, model, rule)
 
 
+def _chi_with_gas(a, alpha, alpha12, mu, omega, gamma, gas_result, model, rule):
+    block = functools.partial(_impurity_block, model=model, rule=rule)
+    return chunked(block, (a, alpha, alpha12, mu, omega, gamma, gas_result))
+
+
+# concrete calls: the gas program (shared with solve_gas) and then this one, which takes γ as input
+_solve_chi_core = jax.jit(_chi_with_gas, static_argnums=(7, 8))
+
+
 @functools.partial(jax.jit, static_argnums=(8, 9))
 def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, gc, a2c, model, rule):
     gas = gas_with_critical(a, gas_z, gc, a2c, rule)
-    block = functools.partial(_impurity_block, model=model, rule=rule)
-    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result))
+    imp = _chi_with_gas(a, alpha, alpha12, mu, omega, gas.gamma, gas.result, model, rule)
     return ImpuritySolution(**imp, gas=gas)
 
 
@@ -285,18 +283,35 @@ def solve_impurity(
     a concrete call with ``errors="raise"`` raises ``ValueError`` naming the first such point.
     """
     choice("errors", errors, ("raise", "nan"))
+    cache.configure()
     m = get_model(model)
     alpha12 = alpha if alpha12 is None else alpha12
     concrete = is_concrete(a, alpha, alpha12, mass_ratio, size_ratio)
     check = concrete and errors == "raise"
     _check_impurity_inputs(check, a=a, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
-    alpha_a = jnp.asarray(alpha, dtype=float)
-    gas_z = jnp.where((alpha_a > 0) & (alpha_a <= 1), m.z(alpha_a), jnp.nan)
+    xp = np if concrete else jnp
+    alpha_a = xp.asarray(alpha, dtype=float)
+    ok = (alpha_a > 0) & (alpha_a <= 1)
+    gas_z = xp.where(ok, xp.asarray(m.z(xp.where(ok, alpha_a, 0.5))), np.nan)
     args = (a, alpha, alpha12, mass_ratio, size_ratio, gas_z)
     r = get_rule(rule)
     if concrete:
+        # the gas program is the one solve_gas uses (and the critical point is shared): only the
+        # χ program below is specific to the impurity
+        args = [host(v) for v in args]
+        shape = np.broadcast_shapes(*(v.shape for v in args))
         gc, a2c, _ = critical_for(gas_z, r)
-        sol = bucketed(_solve_impurity_core, args + (gc, a2c), m, r)
+        full = lambda v: np.broadcast_to(v, shape).ravel()  # noqa: E731
+        # the gas once per distinct (a, z): several impurities in one gas (a grid a × μ) share it
+        pairs, inv = np.unique(np.stack([full(args[0]), full(gas_z)], axis=1), axis=0, return_inverse=True)
+        inv = inv.ravel()
+        gu, ai = np.unique(full(gas_z), return_index=True)
+        idx = np.searchsorted(gu, pairs[:, 1])
+        cu = (full(gc)[ai][idx], full(a2c)[ai][idx])
+        gas_u = bucketed(solve_gas_given_critical, (pairs[:, 0], pairs[:, 1]) + cu, r)
+        gas = jax.tree_util.tree_map(lambda v: jax.device_put(np.asarray(v)[inv].reshape(shape)), gas_u)
+        imp = bucketed(_solve_chi_core, tuple(args[:5]) + (host(gas.gamma), host(gas.result)), m, r)
+        sol = ImpuritySolution(**imp, gas=gas)
     else:
         gc, a2c, _ = critical_safe(gas_z, r)
         sol = _solve_impurity_core(*args, gc, a2c, m, r)
