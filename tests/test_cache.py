@@ -18,7 +18,12 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 # prints the cache status, the number of warnings about the cache and γ, η* as exact hex floats
 PROBE = r"""
-import json, sys, warnings
+import json, os, sys, warnings
+if os.environ.get("JC_TEST_FSIZE"):  # simulate a full disk: write() beyond this size fails (EFBIG)
+    import resource, signal
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    n = int(os.environ["JC_TEST_FSIZE"])
+    resource.setrlimit(resource.RLIMIT_FSIZE, (n, n))
 warnings.simplefilter("always")
 import jax
 jax.config.update("jax_enable_x64", True)
@@ -41,13 +46,13 @@ print(json.dumps({"status": dict(cache.status()), "warnings": n, "vals": vals,
 """
 
 
-def _run(env_dir, user_dir="", extra_env=None, preexec=None, what="F"):
+def _run(env_dir, user_dir="", extra_env=None, what="F"):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAXCOUETTE_CACHE"))}
     if env_dir is not None:
         env["JAXCOUETTE_CACHE_DIR"] = str(env_dir)
     env.update(extra_env or {})
     p = subprocess.Popen([sys.executable, "-c", PROBE, user_dir, what], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
+                         stderr=subprocess.PIPE, text=True)
     return p
 
 
@@ -125,14 +130,7 @@ def test_unusable_directory(tmp_path, reference):
 def test_full_disk(tmp_path, reference):
     """Writes fail as on a full disk (RLIMIT_FSIZE below the size of an entry, SIGXFSZ ignored, so
     write() fails with EFBIG): one warning, the cache is switched off, the result is unchanged."""
-    import resource
-    import signal
-
-    def limit():
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
-
-    r = _result(_run(tmp_path / "c", preexec=limit))
+    r = run(tmp_path / "c", extra_env={"JC_TEST_FSIZE": "4096"})
     assert r["vals"] == reference and r["warnings"] == 1
     assert r["status"]["source"] == "unusable"
 
