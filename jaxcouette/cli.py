@@ -304,7 +304,7 @@ def build_parser():
     f.add_argument("--steps", type=_positive_int, default=4000, help="DSMC steps per run")
     f.add_argument("--key", type=int, default=0, help="DSMC random seed")
     f.add_argument("--points", type=int, default=240, help="theory grid size")
-    f.add_argument("--a-max", type=float, default=1.5, help="largest shear rate a of the theory lines")
+    f.add_argument("--a-max", type=float, default=1.8, help="largest shear rate a of the theory lines")
     f.add_argument("--cache", default=None, help="cached DSMC JSON to use with --no-dsmc")
     f.add_argument("--save-cache", default=None, metavar="JSON", help="also store the DSMC points here")
     f.set_defaults(func=cmd_figures)

@@ -22,7 +22,10 @@ import numpy as np
 ALPHA = 0.5
 MASS_RATIOS = (2.0, 0.5)
 # (U_w, L_sim) of the DSMC runs: THEORY.md §9.5 runs D (γ < 0), A2 (near a_th), B2 (γ > 0)
-DSMC_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0))
+# (U_w, L_sim): measured a = 0.64, 0.83, 1.06 (THEORY.md §9.5 runs D, A2, B2), 1.33, 1.50, 1.77 —
+# from below a_th = 0.7655 to the top of the seed's range; the narrow channels that reach a ≈ 1.75
+# are only 3–4 mean free paths wide (their bulk window is closer to the walls)
+DSMC_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0), (30.0, 6.0), (34.0, 5.0), (40.0, 4.0))
 DSMC_KEYS = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
 CACHE_FILE = pathlib.Path(__file__).parent / "data" / "dsmc_cache.json"
 
@@ -33,7 +36,7 @@ def _log(progress, msg):
 
 
 # ----------------------------------------------------------------------------------- theory
-def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=240, a_max=1.5):
+def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=240, a_max=1.8):
     """Theory on a grid a_c < a <= a_max (clustered near a_c, where γ(a) has a vertical tangent).
 
     Returns a dict of numpy arrays: ``a, a2, gamma, branch`` (+1 for γ >= 0, −1 for the γ < 0
@@ -229,7 +232,7 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
     """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
     out = pathlib.Path(out)
     note = (r"$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk); black: $\gamma>0$ branch, "
-            r"blue: $\gamma<0$ continuation; symbols: " + dsmc_label)
+            r"blue: $\gamma<0$ continuation;" + "\nsymbols: " + dsmc_label)
     paths = []
     for name, stem in FIGURES.items():
         fig = new_figure((5.2, 4.2))
@@ -237,7 +240,7 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
         _panel(ax, name, th, pts)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=7, color="dimgray")
-        fig.tight_layout(rect=(0, 0.03, 1, 1))
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
         p = out / f"{stem}.png"
         fig.savefig(p, dpi=130)
         paths.append(p)
@@ -247,14 +250,14 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
         _panel(ax, name, th, pts)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
     fig.suptitle("Seed paper Figs. 1 and 2: " + note, fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     p = out / "figures.png"
     fig.savefig(p, dpi=110)
     paths.append(p)
     return paths
 
 
-def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.5,
+def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.8,
                  cache=CACHE_FILE, progress=True):
     """The whole ``jaxcouette figures`` pipeline; returns the list of written paths."""
     from .metadata import run_metadata

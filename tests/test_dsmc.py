@@ -325,8 +325,9 @@ def test_equilibrium_at_rest(ens, ens_m):
     velocity and the density tilt random-walk and only the walls pull them back (1/e times of
     850–1150 steps, longer than the whole sampled window): jackknife block errors cannot see
     those modes. The tolerance of every check is 5 standard deviations of a 1000-step average
-    measured in a long calibration run (EQUILIBRIUM_SIGMA) — e.g. 23 % for the mean temperature,
-    which still rejects a wall emitting at the wrong temperature by a factor √2.
+    measured in a long calibration run (EQUILIBRIUM_SIGMA) — e.g. 23 % for the mean temperature.
+    Checked with tests/mutants.py: this test does *not* see a wall emitting at √2 T_w (the gas
+    starts at T_w and the walls pull it over ~1000 steps); the wall law has its own test below.
     """
     sig = EQUILIBRIUM_SIGMA
     assert ens.samples_per_block * ens.blocks * ens.scene.sample_every == 1000
@@ -345,6 +346,27 @@ def test_equilibrium_at_rest(ens, ens_m):
               "N": float(m.N), "M": float(m.M), "N1": float(m.N1[0]), "M1": float(m.M1[0])}
     for k, dev in checks.items():
         assert abs(dev) < 5 * sig[k], (k, dev, sig[k])
+
+
+def test_walls_emit_a_flux_maxwellian_at_the_wall_temperature():
+    """Every particle about to cross the top wall (at rest, T_w = 2) is re-emitted from the wall's
+    flux-weighted Maxwellian: <v_x²> = <v_z²> = T_w/m, <v_y²> = 2 T_w/m, v_y < 0, <v_x> = <v_z> = 0.
+    Tolerances: 5 standard errors of the N = 20 000 means (var(v_x²) = 2T² for a Gaussian
+    component, var(v_y²) = 4T² for v_y² = 2T·Exp(1): 5σ = 5 % of T_w at this N) — a wall at
+    1.1 T_w fails. The equilibrium test above cannot see the wall temperature (its gas starts at
+    T_w and the walls pull it over ~1000 steps)."""
+    N, T_w = 20_000, 2.0
+    scene, params = dsmc.couette(alpha=1.0, wall_speed=0.0, wall_temperature=T_w, length=8.0, particles=N)
+    st = dsmc.init_state(scene, params, 4)
+    half = float(params.length) / 2
+    gas = st.gas._replace(y=jnp.full((N,), half - 1e-4), v=jnp.tile(jnp.array([0.0, 3.0, 0.0]), (N, 1)))
+    new = dsmc.single_step(scene, params, st._replace(species=(gas,) + st.species[1:])).state.gas
+    v = np.asarray(new.v)
+    assert np.all(v[:, 1] < 0) and np.all(np.asarray(new.y) < half)  # every particle came off the wall
+    se = T_w * math.sqrt(2.0 / N)  # standard error of <v_x²>, <v_z²> (and of <v_y²>/2)
+    assert abs(np.mean(v[:, 0] ** 2) - T_w) < 5 * se and abs(np.mean(v[:, 2] ** 2) - T_w) < 5 * se
+    assert abs(np.mean(v[:, 1] ** 2) - 2 * T_w) < 5 * 2 * T_w / math.sqrt(N)
+    assert abs(np.mean(v[:, 0])) < 5 * math.sqrt(T_w / N) and abs(np.mean(v[:, 2])) < 5 * math.sqrt(T_w / N)
 
 
 def test_relaxation_conserves_on_average_and_drag_cools():

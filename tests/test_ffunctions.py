@@ -141,19 +141,37 @@ def test_heat_flux_integrals_at_zero_closed_forms():
 
 
 # ---------------------------------------------------------------- gradients and transforms
+F0m_2 = jax.jit(lambda y, z: jc.F0m(y, z, 2))
+F1m_2 = jax.jit(lambda y, z: jc.F1m(y, z, 2))
+
+
 @pytest.mark.parametrize("y,z", [(0.2, 0.25), (-0.02, 0.25), (0.0, 0.25), (0.5, 0.0), (1e3, 0.05), (1e-12, 0.3)])
 def test_check_grads_F0m_F1m(y, z):
-    for f in (jc.F0m, jc.F1m):
-        check_grads(lambda yy, zz: f(yy, zz, 2), (y, z), order=2, modes=("fwd", "rev"), atol=1e-6, rtol=1e-5, eps=1e-6)
+    # jitted: each transform check_grads builds is one compiled program, shared by all six cases
+    # (eager tracing compiled every primitive of the quadrature separately: ~50 s for the first case)
+    # second order forward, first order reverse (reverse-over-reverse: the slow test below)
+    for f in (F0m_2, F1m_2):
+        check_grads(f, (y, z), order=2, modes=("fwd",), atol=1e-6, rtol=1e-5, eps=1e-6)
+        check_grads(f, (y, z), order=1, modes=("rev",), atol=1e-6, rtol=1e-5, eps=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("y,z", [(0.2, 0.25), (-0.02, 0.25), (0.0, 0.25), (1e3, 0.05)])
+def test_check_grads_F0m_F1m_second_order_reverse(y, z):
+    for f in (F0m_2, F1m_2):
+        check_grads(f, (y, z), order=2, modes=("rev",), atol=1e-6, rtol=1e-5, eps=1e-6)
+
+
+@jax.jit
+def _third_and_mixed(y, z):
+    f = lambda yy, zz: jc.F0m(yy, zz, 1)  # noqa: E731
+    return jax.grad(jax.grad(jax.grad(f)))(y, z), jax.grad(jax.grad(f, 1), 1)(y, z), jax.grad(jax.grad(f), 1)(y, z)
 
 
 def test_higher_order_gradients_finite():
     for y in (0.0, 1e-12, -1e-12, 1e3, -0.05):
         for z in (0.0, 0.25):
-            f = lambda yy, zz: jc.F0m(yy, zz, 1)
-            d3y = jax.grad(jax.grad(jax.grad(f)))(y, z)
-            d2z = jax.grad(jax.grad(f, 1), 1)(y, z)
-            dyz = jax.grad(jax.grad(f), 1)(y, z)
+            d3y, d2z, dyz = _third_and_mixed(y, z)
             assert np.isfinite(d3y) and np.isfinite(d2z) and np.isfinite(dyz)
 
 

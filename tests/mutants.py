@@ -1,0 +1,75 @@
+"""Tests that can fail: each entry breaks the implementation on purpose (a copy of the repository in
+a temporary directory) and runs the test that must catch it; the script reports the exit status
+(1 = the test failed, as it must). Not part of the suite (each mutant is a fresh process, cache off).
+
+    python tests/mutants.py            # all mutants (~3 min on 2 CPUs)
+    python tests/mutants.py 0 6        # only mutants 0 and 6
+"""
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+SRC = str(pathlib.Path(__file__).resolve().parents[1])
+TMP = tempfile.mkdtemp(prefix="jaxcouette-mutants-")
+MUTANTS = [
+ ("critical_for scatter (inverse index reversed)", "jaxcouette/critical.py",
+  "    vals = np.array([_CRITICAL_MEMO[key(v)] for v in zu])  # (distinct z, 3)",
+  "    vals = np.array([_CRITICAL_MEMO[key(v)] for v in zu])[::-1]  # MUTANT",
+  "tests/test_critical.py::test_critical_for_scatters_back_correctly"),
+ ("default rule with 64 nodes instead of 128", "jaxcouette/quadrature.py",
+  '    "default": LogTrapezoid(128),', '    "default": LogTrapezoid(64),',
+  "tests/test_ffunctions.py::test_rules_and_levels"),
+ ("precise rule with 120 nodes instead of 192", "jaxcouette/quadrature.py",
+  '    "precise": LogTrapezoid(192),', '    "precise": LogTrapezoid(120),',
+  "tests/test_ffunctions.py::test_against_mpmath_precise tests/test_gas.py::test_mp30_gamma_and_rheology"),
+ ("custom model laws ignored (gk laws used)", "jaxcouette/models.py",
+  "        return ImpurityRates(*self.rates_fn(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio,\n                                            size_ratio=size_ratio))",
+  "        return get_model('gk').rates(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)",
+  "tests/test_impurity.py::test_custom_model_against_independent_reference"),
+ ("gamma off by 1e-11 relative", "jaxcouette/gas.py",
+  "        gamma=gamma,\n", "        gamma=gamma * (1 + 1e-11),\n",
+  "tests/test_gas.py::test_mp30_gamma_and_rheology"),
+ ("chi off by 1e-11 relative", "jaxcouette/impurity.py",
+  None, None, "tests/test_impurity.py::test_mp30_chi_and_rheology"),
+ ("continuation from a state restarts the random stream", "jaxcouette/dsmc/run.py",
+  "            st = st._replace(key=keys)\n", "            st = st._replace(key=keys, step=st.step * 0)\n",
+  "tests/test_dsmc.py::test_chunking_and_table_sizes_do_not_change_results"),
+ ("walls emit at 1.1 T_w", "jaxcouette/dsmc/step.py",
+  "    sq = jnp.sqrt(params.wall_temperature / _mass(params, s)).astype(dt)",
+  "    sq = jnp.sqrt(1.1 * params.wall_temperature / _mass(params, s)).astype(dt)",
+  "tests/test_dsmc.py::test_walls_emit_a_flux_maxwellian_at_the_wall_temperature"),
+]
+only = sys.argv[1:]
+rows = []
+for i, (name, path, old, new, test) in enumerate(MUTANTS):
+    if only and str(i) not in only:
+        continue
+    d = os.path.join(TMP, str(i))
+    shutil.rmtree(d, ignore_errors=True)
+    shutil.copytree(SRC, d, ignore=shutil.ignore_patterns(".venv", ".git", ".pytest_cache", "out", "__pycache__"))
+    p = os.path.join(d, path); s = open(p).read()
+    if old is None:  # chi mutant: scale the returned chi
+        old = "chi=chi"
+        assert s.count(old) >= 1, name
+        s = s.replace(old, "chi=chi * (1 + 1e-11)", 1)
+    else:
+        assert s.count(old) == 1, (name, s.count(old))
+        s = s.replace(old, new)
+    open(p, "w").write(s)
+    env = dict(os.environ, PYTHONPATH=d, JAXCOUETTE_TEST_CACHE="off", JAXCOUETTE_CACHE_DIR="off")
+    t = time.time()
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-x", "-p", "no:cacheprovider", *test.split()],
+                       cwd=d, env=env, capture_output=True, text=True)
+    last = [l for l in r.stdout.splitlines() if l.strip()][-1]
+    err = next((l for l in r.stdout.splitlines() if l.startswith("E ")), "")
+    rows.append(dict(mutant=name, test=test, rc=r.returncode, summary=last, first_error=err[:200], s=round(time.time() - t)))
+    print(json.dumps(rows[-1]), flush=True)
+shutil.rmtree(TMP, ignore_errors=True)
+bad = [r["mutant"] for r in rows if r["rc"] != 1]
+print("not caught:", bad if bad else "none")
+sys.exit(1 if bad else 0)
