@@ -167,6 +167,20 @@ def test_scene_only_pays_for_declared_physics():
     assert n_few < n_noimp
 
 
+
+def test_tracers_never_act_on_the_gas():
+    """The gas's trajectory and sums are bit-identical with 0, 1 or 2 tracer species (tracers never
+    act on the gas, and the gas's random stream does not depend on them)."""
+    kw = dict(alpha=0.5, wall_speed=4.0, length=8.0, particles=600, cells=20)
+    run = dict(key=5, steps=300, transient=100, blocks=2)
+    rs = [dsmc.simulate(*dsmc.couette(**kw, **extra), **run)
+          for extra in ({}, dict(mass_ratio=2.0), dict(mass_ratio=(2.0, 0.5), alpha12=(0.5, 0.9)))]
+    for r in rs[1:]:
+        for f in ("y", "v", "aux"):
+            np.testing.assert_array_equal(np.asarray(getattr(r.state.gas, f)), np.asarray(getattr(rs[0].state.gas, f)))
+        np.testing.assert_array_equal(r.sums["gas"], rs[0].sums["gas"])
+    assert not np.array_equal(rs[2].sums["impurity0"], rs[2].sums["impurity1"])
+
 # --------------------------------------------------------------------- one program for all values
 def test_new_physical_values_do_not_compile(ens):
     """Wall speed, restitution, mass ratio, length are data: a run with other values of the same
@@ -254,8 +268,9 @@ np.savez({str(out)!r}, **{{f"sums_{{k}}": v for k, v in r.sums.items()}},
 
 
 def test_checkpoint_kill_and_resume(ens, tmp_path):
-    """A run killed with SIGKILL (no clean-up) after it wrote a restart file resumes to the same
-    bits as the run that was never interrupted: block sums and final particle state."""
+    """A run killed with SIGKILL (no clean-up) after it wrote a restart file resumes (the same
+    simulate call again) to the same bits as the run that was never interrupted: block sums and
+    final particle state. Another run's call with that path, or a truncated file, is refused."""
     ck = tmp_path / "run.ckpt.npz"
     steps = 3000
     run = dict(key=7, steps=steps, transient=500, blocks=5, chunk_steps=250)
@@ -282,9 +297,21 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
     info = dsmc.load_checkpoint(ck)
     assert 750 <= info.position < steps and info.scene == ens.scene
     assert info.metadata["versions"]["jax"] == jax.__version__
-    resumed = dsmc.resume(ck, progress=False)
-    assert resumed.metadata["resumed_from"]["position"] == info.position
     scene, params = ens_setup()
+    # the same call again resumes; another run's call, or a damaged file, is refused and the
+    # file is left as it was
+    before = ck.read_bytes()
+    with pytest.raises(ValueError, match=r"checkpoint of another run \(params.wall_speed differ"):
+        dsmc.simulate(scene, params._replace(wall_speed=params.wall_speed + 1.0), checkpoint=ck, **run)
+    with pytest.raises(ValueError, match=r"checkpoint of another run \(key differ"):
+        dsmc.simulate(scene, params, checkpoint=ck, **dict(run, key=8))
+    bad = tmp_path / "truncated.ckpt.npz"
+    bad.write_bytes(before[: len(before) // 2])
+    with pytest.raises(ValueError, match="truncated.ckpt.npz: not a readable jaxcouette DSMC checkpoint"):
+        dsmc.simulate(scene, params, checkpoint=bad, **run)
+    assert ck.read_bytes() == before and bad.read_bytes() == before[: len(before) // 2]
+    resumed = dsmc.simulate(scene, params, checkpoint=ck, progress=False, **run)
+    assert resumed.metadata["resumed_from"]["position"] == info.position
     straight = dsmc.simulate(scene, params, **run)
     assert same_sums(straight, resumed) and same_state(straight.state, resumed.state)
     assert not ck.exists()  # a completed run removes its restart file

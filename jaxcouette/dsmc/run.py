@@ -319,10 +319,11 @@ def _plan(scene, steps, transient, blocks, chunk_steps):
 class _Run:
     """Mutable run position (what a checkpoint holds)."""
 
-    def __init__(self, scene, params, plan, state, acc, blocks_done, position, budgets):
+    def __init__(self, scene, params, plan, state, acc, blocks_done, position, budgets, start_key=None):
         self.scene, self.params, self.plan = scene, params, plan
         self.state, self.acc, self.blocks_done = state, acc, blocks_done
         self.position, self.budgets = position, budgets
+        self.start_key = start_key  # key data of the members' keys at step 0 (None: unknown)
 
 
 def _zeros_acc(scene, E):
@@ -435,7 +436,11 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
             changes nothing in the results).
         devices: None (default device), a number of devices, or a list of devices; the ensemble is
             split across them (its size must be a multiple of their number).
-        checkpoint: path of a restart file written during the run (see :func:`resume`).
+        checkpoint: path of a restart file written during the run (see :func:`resume`). If the
+            file exists and is a checkpoint of this run (same scene, params, key, steps,
+            transient, blocks), the run resumes from it; any other existing file (another run's
+            checkpoint, a corrupt or truncated file) raises ValueError naming it and is left
+            untouched.
         checkpoint_every: seconds between checkpoint writes (0: after every chunk).
         tables: initial event-table rows ``(collision, wall)`` (default: estimated by
             :func:`~.step.table_budgets`). A tuning knob: tables grow when used up, an overflow
@@ -455,6 +460,11 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
     devs = _resolve_devices(devices, 1 if squeeze else params.ensemble_shape[0])
     E, jp = _device_params(params)
     keys = _member_key_array(key, params)
+    if checkpoint is not None and os.path.exists(checkpoint):
+        # an existing restart file: resume it if it is this run, otherwise refuse (never overwrite)
+        _check_same_run(checkpoint, scene, params, plan, keys, state)
+        return resume(checkpoint, progress=progress, devices=devices, checkpoint=checkpoint,
+                      checkpoint_every=checkpoint_every)
     t0 = time.perf_counter()
     with CompileCounter() as cc:
         if state is None:
@@ -462,7 +472,8 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
         else:
             st = jax.tree_util.tree_map(lambda x: x[None], state) if squeeze else state
             st = st._replace(key=keys)
-        run = _Run(scene, params, plan, st, _zeros_acc(scene, E), [], 0, budgets)
+        run = _Run(scene, params, plan, st, _zeros_acc(scene, E), [], 0, budgets,
+                   start_key=None if state is not None else np.asarray(jax.random.key_data(keys)))
         _execute(run, devices=devs, progress=progress, checkpoint=checkpoint,
                  checkpoint_every=checkpoint_every, t_start=t0)
     res = _finish(run, devices=devs, t_start=t0, cc=cc, squeeze=squeeze)
@@ -476,6 +487,8 @@ def _write_checkpoint(path, run: _Run):
     scene, plan = run.scene, run.plan
     arrays = {f"params_{k}": np.asarray(v) for k, v in run.params._asdict().items()}
     arrays["key_data"] = np.asarray(jax.random.key_data(run.state.key))
+    if run.start_key is not None:
+        arrays["start_key_data"] = np.asarray(run.start_key)
     arrays["step"] = np.asarray(run.state.step)
     for s, sp in enumerate(run.state.species):
         for f in SpeciesState._fields:
@@ -501,13 +514,49 @@ class Checkpoint(NamedTuple):
 
 
 def _read_checkpoint(path):
-    with np.load(path, allow_pickle=False) as f:
-        meta = json.loads(str(f["checkpoint"]))
-        arrays = {k: np.array(f[k]) for k in f.files if k != "checkpoint"}
-    info = meta["settings"]
-    if info.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not a jaxcouette DSMC checkpoint (format {info.get('format')!r})")
+    """(metadata, settings, arrays) of a restart file; ValueError naming the file for anything
+    that is not a complete checkpoint (the file is only read, never changed)."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            meta = json.loads(str(f["checkpoint"]))
+            arrays = {k: np.array(f[k]) for k in f.files if k != "checkpoint"}
+        info = meta["settings"]
+    except Exception as e:  # truncated zip, not an npz, missing entries, bad JSON
+        raise ValueError(f"{os.fspath(path)}: not a readable jaxcouette DSMC checkpoint "
+                         f"({type(e).__name__}: {e}); the file was left untouched") from None
+    if not isinstance(info, dict) or info.get("format") != CHECKPOINT_FORMAT:
+        fmt = info.get("format") if isinstance(info, dict) else None
+        raise ValueError(f"{os.fspath(path)}: not a jaxcouette DSMC checkpoint (format {fmt!r}); "
+                         "the file was left untouched")
     return meta, info, arrays
+
+
+def _check_same_run(path, scene, params, plan, keys, state):
+    """Raise ValueError (naming the file and what differs) unless ``path`` is a checkpoint of the
+    run that ``simulate`` was asked to do."""
+    where = os.fspath(path)
+    _, info, arrays = _read_checkpoint(path)
+    diff = []
+    try:
+        if Scene.from_dict(info["scene"]) != scene:
+            diff.append("scene")
+        for k in Params._fields:
+            a, b = arrays[f"params_{k}"], np.asarray(getattr(params, k))
+            if a.shape != b.shape or not np.array_equal(a, b):
+                diff.append(f"params.{k}")
+        if _Plan(**info["plan"])._replace(chunk_steps=0) != plan._replace(chunk_steps=0):
+            diff.append("steps/transient/blocks")
+        if state is not None:
+            diff.append("state (a run continued from a state cannot be matched to a checkpoint)")
+        elif "start_key_data" not in arrays or not np.array_equal(arrays["start_key_data"],
+                                                                   np.asarray(jax.random.key_data(keys))):
+            diff.append("key")
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{where}: not a complete jaxcouette DSMC checkpoint ({type(e).__name__}: {e}); "
+                         "the file was left untouched") from None
+    if diff:
+        raise ValueError(f"{where} is a checkpoint of another run ({', '.join(diff)} differ); it was left "
+                         "untouched: pass another checkpoint path, or remove the file to start afresh")
 
 
 def load_checkpoint(path) -> Checkpoint:
@@ -540,7 +589,8 @@ def resume(path, *, progress=None, devices=None, checkpoint=True, checkpoint_eve
     acc = tuple(jnp.asarray(arrays[f"acc{s}"]) for s in range(len(scene.species)))
     nb = info["blocks_done"]
     blocks_done = [tuple(arrays[f"blocks{s}"][b] for s in range(len(scene.species))) for b in range(nb)]
-    run = _Run(scene, params, plan, state, acc, blocks_done, info["position"], tuple(info["budgets"]))
+    run = _Run(scene, params, plan, state, acc, blocks_done, info["position"], tuple(info["budgets"]),
+               start_key=arrays.get("start_key_data"))
     ck = os.fspath(path) if checkpoint is True else (checkpoint or None)
     t0 = time.perf_counter()
     with CompileCounter() as cc:
