@@ -244,12 +244,18 @@ def test_chunking_and_table_sizes_do_not_change_results(ens):
 
 # ----------------------------------------------------------------------- devices and checkpoints
 def test_sharded_ensemble_equals_single_device(ens, tmp_path):
-    """Two forced host devices, one member each (shard_map): the trajectories are bitwise those of
+    """Two forced host devices, one member each (shard_map; and three members, padded): the trajectories are bitwise those of
     the one-device run; the sampled sums agree to rounding (XLA partitions their reductions
     differently, measured ≤ 3e-16 relative)."""
     out = tmp_path / "sharded.npz"
     code = CHILD_PRELUDE + f"""
 assert len(jax.devices()) == 2
+# three members on two devices: padded with a copy of the last member, which is dropped
+sc3, p3 = dsmc.couette(alpha=[0.5, 0.7, 0.9], wall_speed=3.0, length=6.0, particles=400, cells=10)
+r3 = [dsmc.simulate(sc3, p3, key=2, steps=120, transient=20, blocks=2, devices=d) for d in ("all", 1)]
+assert r3[0].devices == 2 and r3[1].devices == 1
+assert np.array_equal(np.asarray(r3[0].state.gas.v), np.asarray(r3[1].state.gas.v))
+assert np.allclose(r3[0].sums["gas"], r3[1].sums["gas"], rtol=1e-13, atol=1e-13 * np.abs(r3[1].sums["gas"]).max())
 r = dsmc.simulate(scene, params, devices=2, **{ENS_RUN!r})
 sp = r.state.species
 np.savez({str(out)!r}, **{{f"sums_{{k}}": v for k, v in r.sums.items()}},

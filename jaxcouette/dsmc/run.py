@@ -118,7 +118,14 @@ def _chunk_program(scene, budgets, devices, state, acc, params, n_groups, group_
     # members never communicate: no collectives, so the varying-axis checks are not needed
     sharded = jax.shard_map(body, mesh=_mesh(devices), in_specs=(e, e, e, r, r, r), out_specs=e,
                             check_vma=False)
-    return sharded(state, acc, params, n_groups, group_len, sample)
+    E = acc[0].shape[0]
+    pad = (-E) % len(devices)
+    if pad:  # E not a multiple of the devices: copies of the last member fill the last device
+        idx = np.full(pad, E - 1)
+        grow = lambda x: jnp.concatenate([x, x[idx]], axis=0)  # noqa: E731
+        state, acc, params = (jax.tree_util.tree_map(grow, t) for t in (state, acc, params))
+    out = sharded(state, acc, params, n_groups, group_len, sample)
+    return jax.tree_util.tree_map(lambda x: x[:E], out) if pad else out
 
 
 @partial(jax.jit, static_argnums=(0,))
@@ -280,15 +287,18 @@ def _check_tables(scene, tables):
 def _resolve_devices(devices, E):
     if devices is None:
         return (jax.devices()[0],)
+    if isinstance(devices, str):
+        if devices != "all":
+            raise ValueError(f"devices must be None, a number of devices, 'all' or a list of devices; got {devices!r}")
+        devices = jax.devices()
     if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
         avail = jax.devices()
         scalar("devices", int(devices), 1, len(avail), integer=True)
         devices = avail[:int(devices)]
     devices = tuple(devices)
-    if E % len(devices):
-        raise ValueError(f"devices: the ensemble size {E} must be a multiple of the number of "
-                         f"devices, got {len(devices)} devices")
-    return devices
+    if not devices:
+        raise ValueError("devices: an empty list of devices")
+    return devices[:max(1, E)]  # never more devices than members (the rest would only run copies)
 
 
 class _Plan(NamedTuple):
@@ -434,8 +444,9 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
             run has taken 10 s).
         chunk_steps: steps per call of the compiled program (progress/checkpoint granularity; it
             changes nothing in the results).
-        devices: None (default device), a number of devices, or a list of devices; the ensemble is
-            split across them (its size must be a multiple of their number).
+        devices: None (default device), a number of devices, ``"all"``, or a list of devices; the
+            ensemble members are split across them (when their number is not a multiple of the
+            devices, copies of the last member fill the last device and are dropped).
         checkpoint: path of a restart file written during the run (see :func:`resume`). If the
             file exists and is a checkpoint of this run (same scene, params, key, steps,
             transient, blocks), the run resumes from it; any other existing file (another run's
