@@ -2,8 +2,8 @@ r"""Collision operators of the DSMC, behind one interface (the scene's ``collisi
 
 An operator is a frozen (hashable) object with
 
-* ``name``; ``event_columns = (normals, exponentials)``: the random numbers one *collision event*
-  consumes (a row of the per-step event table, see :mod:`jaxcouette.dsmc.step`);
+* ``name``; ``event_columns = (normals, exponentials, uniforms)``: the random numbers one
+  *collision event* consumes (a row of the per-step event table, see :mod:`jaxcouette.dsmc.step`);
 * ``init_aux(key, n, dtype)``: its per-particle state (``SpeciesState.aux``) at the start;
 * ``event_rate(scene, params, species)``: a host-side estimate of the events per particle and
   step (sizes the event tables; the run loop grows them when used, and an overflow is redone
@@ -11,24 +11,43 @@ An operator is a frozen (hashable) object with
 * ``collide(scene, params, moments, views, tables) -> Collided``: the velocity change of the
   collision stage for all species at once, from the cell moments (:class:`CellMoments`, one per
   species, float64) and the particles (:class:`SpeciesView`: velocities in the moment frame, cell
-  indices, aux), using rows of the per-species event ``tables``.
+  indices, positions, aux), using rows of the per-species event ``tables``;
+* ``nu_coefficient(scene, params)``: the preset's gas collision frequency ν2 (THEORY.md §2) divided
+  by n2 T2^{1/2} in simulation units (what the measurement's scaled coordinate ds = ν2 dy uses), and
+  ``nu0_coefficient(scene, params)``: the same for ν0 = p/η0 (η0 the elastic hard-sphere viscosity).
 
-Species 0 is the gas; species 1.. are tracer impurities (never acting on the gas). Today there is
-one operator, ``"bgk"`` (:class:`BGKDrag`, the kinetic model of THEORY.md §1 as simulated in §9.2);
-inelastic hard spheres with Bird's NTC per cell (gas) and Boltzmann–Lorentz collisions (tracer)
-are the planned second one: they need the same inputs (cell indices to pair particles per cell,
-per-event random rows) and return the same outputs.
+Species 0 is the gas; species 1.. are tracer impurities (never acting on the gas). Two operators:
+
+* ``"bgk"`` (:class:`BGKDrag`): the kinetic model of THEORY.md §1 as simulated in §9.2;
+* ``"hard_spheres"`` (:class:`HardSpheres`): smooth inelastic hard spheres, the Boltzmann equation
+  (gas–gas, Bird's no-time-counter scheme per cell) and the Boltzmann–Lorentz equation (tracer–gas
+  collisions that change only the tracer). Pairs are drawn from the particles *sorted by cell*, in
+  *rounds*: round r processes the r-th candidate of every cell at once (cells are disjoint, so the
+  candidates of one round never share a particle; within a cell the candidates are sequential, as
+  in Bird's scheme). The number of rounds (candidates per cell) is bounded by the event-table size
+  (rows = rounds × cells); a step that needs more overflows and the run loop redoes the chunk with a
+  larger table, bit-identical to an unbounded one (the same exact fallback as the BGK tables).
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple, Tuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["CellMoments", "SpeciesView", "Collided", "BGKDrag", "OPERATORS", "event_draws"]
+__all__ = ["CellMoments", "SpeciesView", "Collided", "BGKDrag", "HardSpheres", "OPERATORS",
+           "HS_CROSS_SECTION", "HS_MIN_PARTICLES_PER_CELL", "event_draws", "hs_rounds"]
+
+#: Gas–gas cross-section π σ² in simulation units (m2 = 1, mean gas density 1): the hard-sphere mean
+#: free path λ = 1/(√2 π n σ²) is then √2 at n = 1, the same as the BGK gas's (2T/m)^{1/2}/ν2
+#: (``scene.MEAN_FREE_PATH``), so lengths in mean free paths mean the same for both operators.
+HS_CROSS_SECTION = 0.5
+
+#: The fewest particles per collision cell (of every species) a hard-sphere scene accepts.
+HS_MIN_PARTICLES_PER_CELL = 10
 
 
 class CellMoments(NamedTuple):
@@ -45,11 +64,13 @@ class CellMoments(NamedTuple):
 
 class SpeciesView(NamedTuple):
     """Particles of one species as the collision stage sees them: velocities ``c`` (N, 3) in the
-    moment frame, cell index ``cell`` (N,), operator state ``aux`` (N,)."""
+    moment frame, cell index ``cell`` (N,) of the moment grid, operator state ``aux`` (N,), and
+    positions ``y`` (N,) (an operator may bin them on its own collision grid)."""
 
     c: Any
     cell: Any
     aux: Any
+    y: Any = None
 
 
 class Collided(NamedTuple):
@@ -95,10 +116,19 @@ class BGKDrag:
     """
 
     name: str = "bgk"
-    event_columns: Tuple[int, int] = (3, 1)
+    event_columns: Tuple[int, int, int] = (3, 1, 0)
 
     def init_aux(self, key, n, dtype):
         return jax.random.exponential(key, (n,), dtype)
+
+    def nu_coefficient(self, scene, params):
+        """ν2/(n2 T2^{1/2}) = 1: simulation units are built on the model's own ν2 (c = 1)."""
+        return np.ones(np.shape(params.alpha))
+
+    def nu0_coefficient(self, scene, params):
+        """ν0/(n2 T2^{1/2}) = 16√π/(5K(1+α)) for a preset model (ν2 = (1+α)K n d²(T/m)^{1/2},
+        ν0 = p/η0 = (16/5) n d² (πT/m)^{1/2})."""
+        return _nu0_over_nu(scene, params)
 
     def event_rate(self, scene, params, species):
         """Relaxation probability per step from ν = T*^{1/2} at unit density, T* = T_w + U_w²/48
@@ -192,5 +222,223 @@ def _relax(c, clock, uc, sT, nuh, table):
     return c, clock, count
 
 
+def _preset(scene):
+    """The scene's model as a preset-family member (needs K: a CollisionModel)."""
+    model = scene.collision_model
+    if not hasattr(model, "K"):
+        raise ValueError(f"model: this needs a collision-frequency preset ('gk', 'viscosity' or a "
+                         f"CollisionModel) with a constant K, got {model.name!r}")
+    return model
+
+
+def _nu0_over_nu(scene, params):
+    K = _preset(scene).K
+    return 16.0 * math.sqrt(math.pi) / (5.0 * K * (1.0 + np.asarray(params.alpha, dtype=float)))
+
+
+def hs_rounds(rows, cells):
+    """Candidate rounds a hard-sphere event table of ``rows`` rows allows on ``cells`` collision
+    cells (row r·cells + c holds the random numbers of the r-th candidate pair of cell c)."""
+    return rows // cells
+
+
+def _layout(cell, C):
+    """Particles sorted by cell: (order (N,), count (C,) int32, start (C,) int32)."""
+    order = jnp.argsort(cell, stable=True).astype(jnp.int32)
+    count = jax.ops.segment_sum(jnp.ones(cell.shape, jnp.int32), cell, num_segments=C)
+    start = jnp.cumsum(count) - count
+    return order, count, start
+
+
+def _cell_max(x, cell, C):
+    """Per-cell maximum of ``x`` >= 0 (0 in empty cells)."""
+    return jnp.maximum(jax.ops.segment_max(x, cell, num_segments=C), 0.0)
+
+
+def _pick(u, n):
+    """floor(u·n) clipped to [0, n − 1] (uniform integer in 0..n−1 for u uniform in [0, 1))."""
+    return jnp.clip(jnp.floor(u * n).astype(jnp.int32), 0, jnp.maximum(n - 1, 0))
+
+
+def _impact(g, u_cos, u_phi):
+    r"""(g·σ̂)σ̂ for a hard-sphere impact direction σ̂ drawn with density ∝ (ĝ·σ̂)θ(ĝ·σ̂) on the
+    sphere: cos θ = √u (θ the angle to ĝ), azimuth 2πu'. Returns ((C, 3), |g| (C,))."""
+    gn = jnp.sqrt(jnp.sum(g * g, axis=-1))
+    gh = g / jnp.where(gn > 0, gn, 1.0)[:, None]
+    a = jnp.where((jnp.abs(gh[:, 0]) < 0.9)[:, None], jnp.array([1.0, 0.0, 0.0], g.dtype),
+                  jnp.array([0.0, 1.0, 0.0], g.dtype))
+    e1 = jnp.cross(a, gh)
+    e1 = e1 / jnp.sqrt(jnp.maximum(jnp.sum(e1 * e1, -1), 1e-30))[:, None]
+    e2 = jnp.cross(gh, e1)
+    ct = jnp.sqrt(u_cos)
+    st = jnp.sqrt(jnp.maximum(1.0 - u_cos, 0.0))
+    phi = (2.0 * math.pi) * u_phi
+    sig = ct[:, None] * gh + (st * jnp.cos(phi))[:, None] * e1 + (st * jnp.sin(phi))[:, None] * e2
+    return (gn * ct)[:, None] * sig, gn
+
+
+@dataclasses.dataclass(frozen=True)
+class HardSpheres:
+    r"""Smooth inelastic hard spheres: DSMC of the Boltzmann (gas) and Boltzmann–Lorentz (tracer)
+    equations, Bird's no-time-counter (NTC) scheme per collision cell.
+
+    Collision rule (g = v1 − v2, σ̂ the unit vector between the centres at contact, g·σ̂ > 0):
+
+    .. math::
+
+        \mathbf v_1' = \mathbf v_1 - \frac{m_2}{m_1+m_2}(1+\alpha)(\mathbf g\cdot\hat\sigma)\hat\sigma,
+        \qquad
+        \mathbf v_2' = \mathbf v_2 + \frac{m_1}{m_1+m_2}(1+\alpha)(\mathbf g\cdot\hat\sigma)\hat\sigma,
+
+    at rate σ_{12}² (g·σ̂) per pair and solid angle (total π σ_{12}² g). Gas–gas: α, equal masses;
+    tracer–gas: α12, μ = m1/m2, σ12 = (σ1 + σ2)/2 = (1 + ω)σ2/2, and only the tracer moves (the gas
+    never sees the tracers, and its random rows are its own).
+
+    Units: m2 = 1, mean gas density 1, π σ2² = :data:`HS_CROSS_SECTION` = 1/2, so the mean free path
+    λ = 1/(√2 π n σ2²) = √2 (the BGK value, ``MEAN_FREE_PATH``); the elastic collision frequency is
+    n π σ² ⟨g⟩ = 2 n (T/πm)^{1/2} ≈ 1.128 n T^{1/2}. The scene's ``model`` does not enter the
+    trajectory: it fixes only how results are reduced (:meth:`nu_coefficient`).
+
+    NTC per cell c with N_c gas particles and density n_c = N_c C/N (per step h):
+    M_c = ⌊½ N_c (N_c − 1)(C/N) π σ² g_max,c h + U⌋ candidate pairs (U uniform: unbiased rounding),
+    each a uniformly chosen pair of distinct particles of the cell, accepted with probability
+    |g|/g_max,c; the impact direction is drawn from the hard-sphere law (cos θ = √U about ĝ). Tracer
+    species j: M_c = ⌊N1_c N2_c (C/N2) π σ12² g_max,c h + U⌋ (tracer, gas) candidates. The majorant is
+    g_max,c = 2 max_i |c_i − u_c| (gas) and max|c1 − u_c| + max|c2 − u_c| (tracer; u_c the gas cell
+    mean): a strict bound of every pair's relative speed at the start of the step. A collision of
+    the same step can make a particle faster than that bound (rare; such a pair is then accepted
+    with probability 1 instead of |g|/g_max, the only approximation of the scheme besides Δt and the
+    cell size). The tracer collides with the gas velocities at the start of the step.
+
+    Collision cells: the scene's cells (walls: the moment cells; Lees–Edwards: ``scene.cells``
+    slabs in y, the moments staying box-global). Candidate r of cell c reads event-table row
+    r·C + c (the first C rows also carry the rounding uniforms), so the random numbers depend
+    only on (key, step, species, row) and the table size (rounds) changes nothing but speed.
+    """
+
+    name: str = "hard_spheres"
+    event_columns: Tuple[int, int, int] = (0, 0, 6)
+
+    def init_aux(self, key, n, dtype):
+        return jnp.zeros((n,), dtype)
+
+    def nu_coefficient(self, scene, params):
+        """Preset ν2/(n2 T2^{1/2}) = (1 + α) K σ2² (m2 = 1, σ2² = π⁻¹ HS_CROSS_SECTION)."""
+        K = _preset(scene).K
+        return (1.0 + np.asarray(params.alpha, dtype=float)) * K * HS_CROSS_SECTION / math.pi
+
+    def nu0_coefficient(self, scene, params):
+        """ν0/(n2 T2^{1/2}) = (16/5) σ2² π^{1/2} (ν0 = p/η0, η0 = (5/16σ²)(mT/π)^{1/2})."""
+        return np.full(np.shape(params.alpha), 16.0 * HS_CROSS_SECTION / (5.0 * math.sqrt(math.pi)))
+
+    def event_rate(self, scene, params, species):
+        """Rows per particle: C × (expected candidates of a cell at twice the mean density, with
+        g_max ≈ 9 (T*/m)^{1/2}, T* as for BGK) + slack. It only sizes the tables."""
+        C = scene.cells
+        N = scene.species_particles[species]
+        T = np.asarray(params.initial_temperature if scene.lees_edwards else
+                       params.wall_temperature + params.wall_speed ** 2 / 48.0, dtype=float)
+        h = np.asarray(params.dt, dtype=float)
+        ng = scene.particles / C
+        if species == 0:
+            m = 1.0
+            cands = 0.5 * ng * 2.0 * HS_CROSS_SECTION * 9.0 * np.sqrt(T) * h * (N / C)
+        else:
+            j = species - 1
+            m = np.asarray(params.mass_ratio)[..., j]
+            om = np.asarray(params.size_ratio)[..., j]
+            g = 4.5 * np.sqrt(T) * (1.0 + np.sqrt(1.0 / m))
+            cands = (N / C) * ng * 2.0 * (C / scene.particles) * HS_CROSS_SECTION * ((1 + om) / 2) ** 2 * g * h
+        return C * (1.5 * cands + 4.0) / N
+
+    def collide(self, scene, params, moments, views, tables):
+        C = scene.cells
+        h = params.dt
+        gv = views[0]
+        dtype = gv.c.dtype
+        if scene.lees_edwards and C > 1:
+            L = params.length.astype(gv.y.dtype)
+            cells = [jnp.clip(jnp.floor((v.y + L / 2) * (C / L)).astype(jnp.int32), 0, C - 1)
+                     for v in views]
+        else:
+            cells = [v.cell for v in views]
+        N2 = scene.particles
+        order2, count2, start2 = _layout(cells[0], C)
+        c2 = gv.c
+        # gas cell mean (float64) and the largest peculiar speed per cell
+        s2 = jax.ops.segment_sum(c2.astype(jnp.float64), cells[0], num_segments=C)
+        u = s2 / jnp.maximum(count2, 1).astype(jnp.float64)[:, None]
+        sp2 = jnp.sqrt(jnp.sum((c2 - jnp.take(u, cells[0], axis=0).astype(dtype)) ** 2, axis=1))
+        smax2 = _cell_max(sp2, cells[0], C)
+        n2c = count2.astype(jnp.float64)
+        S = HS_CROSS_SECTION
+        x = 0.5 * n2c * (n2c - 1.0) * (C / N2) * S * (2.0 * smax2.astype(jnp.float64)) * h
+        c_new, used = _ntc_rounds(
+            c2, c2, order2, count2, start2, order2, count2, start2, x, 2.0 * smax2,
+            tables[0], C, (1.0 + params.alpha) / 2.0, True)
+        cs, auxs, events = [c_new], [gv.aux], [used]
+        for j in range(1, len(views)):
+            iv = views[j]
+            order1, count1, start1 = _layout(cells[j], C)
+            sp1 = jnp.sqrt(jnp.sum((iv.c - jnp.take(u, cells[j], axis=0).astype(dtype)) ** 2, axis=1))
+            smax1 = _cell_max(sp1, cells[j], C)
+            om = params.size_ratio[j - 1]
+            S12 = S * ((1.0 + om) / 2.0) ** 2
+            x1 = count1.astype(jnp.float64) * n2c * (C / N2) * S12 * (smax1 + smax2).astype(jnp.float64) * h
+            mu21 = 1.0 / (1.0 + params.mass_ratio[j - 1])
+            c1, used1 = _ntc_rounds(
+                iv.c, c2, order1, count1, start1, order2, count2, start2, x1, smax1 + smax2,
+                tables[j], C, mu21 * (1.0 + params.alpha12[j - 1]), False)
+            cs.append(c1)
+            auxs.append(iv.aux)
+            events.append(used1)
+        return Collided(tuple(cs), tuple(auxs), jnp.stack(events).astype(jnp.int32))
+
+
+def _ntc_rounds(ca, cb, order_a, count_a, start_a, order_b, count_b, start_b, x, gmax, table, C,
+                factor, same):
+    r"""NTC candidate rounds between species a (updated) and b (its partners; ``same``: a = b,
+    gas–gas, both partners updated, pairs of distinct particles).
+
+    ``x`` (C,) expected candidates per cell, ``gmax`` (C,) majorants, ``factor`` the momentum
+    factor: Δv_a = −factor (g·σ̂)σ̂ (and +factor (g·σ̂)σ̂ for b when ``same``). Returns the new
+    velocities of a and the rows used (max candidates per cell × C; at least C)."""
+    dtype = ca.dtype
+    R = table.shape[0]
+    B = hs_rounds(R, C)
+    Na = ca.shape[0]
+    first = jnp.take(table, jnp.arange(C), axis=0, mode="clip")
+    ok = (count_a >= 2) if same else ((count_a >= 1) & (count_b >= 1))
+    M = jnp.where(ok, jnp.floor(x + first[:, 5].astype(jnp.float64)), 0.0).astype(jnp.int32)
+    mmax = jnp.max(M)
+    used = jnp.maximum(mmax, 1) * C
+    n_rounds = jnp.minimum(mmax, B)
+    gmax = gmax.astype(dtype)
+    fac = jnp.asarray(factor).astype(dtype)
+    cnt_a = count_a
+    cnt_b = count_b - 1 if same else count_b
+
+    def round_(r, c):
+        rows = jax.lax.dynamic_slice_in_dim(table, r * C, C, axis=0)
+        active = r < M
+        ka = _pick(rows[:, 0], cnt_a)
+        kb = _pick(rows[:, 1], cnt_b)
+        if same:
+            kb = kb + (kb >= ka).astype(jnp.int32)
+        ia = jnp.take(order_a, jnp.clip(start_a + ka, 0, Na - 1))
+        ib = jnp.take(order_b, jnp.clip(start_b + kb, 0, order_b.shape[0] - 1))
+        va = jnp.take(c, ia, axis=0)
+        vb = jnp.take(c if same else cb, ib, axis=0)
+        dv, gn = _impact(va - vb, rows[:, 3], rows[:, 4])
+        acc = active & (rows[:, 2] * gmax < gn)
+        dv = fac * dv
+        c = c.at[jnp.where(acc, ia, Na)].set(va - dv, mode="drop")
+        if same:
+            c = c.at[jnp.where(acc, ib, Na)].set(vb + dv, mode="drop")
+        return c
+
+    return jax.lax.fori_loop(0, n_rounds, round_, ca), used
+
+
 #: The collision operators a :class:`~jaxcouette.dsmc.scene.Scene` can declare.
-OPERATORS = {"bgk": BGKDrag()}
+OPERATORS = {"bgk": BGKDrag(), "hard_spheres": HardSpheres()}

@@ -162,7 +162,7 @@ def check_params(scene, params: Params) -> Params:
             raise ValueError(f"params.{k} has shape {getattr(p, k).shape}, expected {want} "
                              f"(ensemble, impurity species)")
         check_real(k, getattr(p, k), **_RANGES[k])
-    if not scene.drag:
+    if not scene.drag and scene.collisions == "bgk":
         model = scene.collision_model
         no_imp_drag = getattr(model, "rho", None) == 1.0 and np.all(p.alpha12 == 1.0)
         if np.any(p.alpha < 1.0) or (scene.n_impurities and not no_imp_drag):

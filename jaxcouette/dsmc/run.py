@@ -372,6 +372,11 @@ def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_st
             over = bool(np.any(used.max(axis=0) > np.asarray(run.budgets)))
             new = grow_budgets(run.budgets, used, particles)
             if over:
+                if new == tuple(run.budgets):
+                    raise ValueError(
+                        f"dt: the collision events of one step need more event-table rows than the "
+                        f"largest table ({max(particles)} rows; used {used.max(axis=0).tolist()}); "
+                        f"use a smaller dt or more particles per cell")
                 if progress:
                     print(f"[dsmc] event table overflow at step {run.position}: redoing the chunk "
                           f"with tables {new}", file=sys.stderr, flush=True)

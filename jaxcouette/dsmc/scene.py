@@ -8,9 +8,10 @@ program, so two runs with the same scene share one compilation whatever their ph
   planar Couette flow) or ``"lees_edwards"`` (homogeneous periodic shear box, uniform shear flow);
 * ``particles`` (gas, species 2) and ``impurities`` (a tuple: particles of each tracer species;
   tracers never act on the gas, so several of them can share one gas, THEORY.md §9.1);
-* ``collisions``: the collision operator (:mod:`jaxcouette.dsmc.collisions`; today ``"bgk"``, the
-  BGK relaxation + drag of the kinetic model), ``model`` (collision-frequency preset, fixing
-  z(α) and the impurity laws β(χ), z1(χ)), and ``drag`` (whether the inelastic drag terms are
+* ``collisions``: the collision operator (:mod:`jaxcouette.dsmc.collisions`: ``"bgk"``, the
+  BGK relaxation + drag of the kinetic model, or ``"hard_spheres"``, inelastic hard spheres),
+  ``model`` (collision-frequency preset: for ``"bgk"`` it fixes z(α) and the impurity laws β(χ),
+  z1(χ); for ``"hard_spheres"`` only the reduction of the results, ν2 = that preset's law), and ``drag`` (whether the inelastic drag terms are
   compiled in at all: an elastic scene has none);
 * the numerics that fix array shapes or program structure: ``cells``, ``sample`` (moment columns
   accumulated), ``sample_every``, and ``precision`` (``"float64"``, or ``"float32"`` particle arrays
@@ -50,7 +51,10 @@ class Scene:
             one species.
         boundary: ``"walls"`` or ``"lees_edwards"``.
         cells: cells across the channel (walls). Lees–Edwards moments are box-global (one cell).
-        collisions: collision operator name (:data:`jaxcouette.dsmc.collisions.OPERATORS`).
+        collisions: collision operator name (:data:`jaxcouette.dsmc.collisions.OPERATORS`):
+            ``"bgk"`` (the kinetic model) or ``"hard_spheres"`` (inelastic hard spheres, Bird's NTC;
+            needs >= 10 particles per cell of every species; ``drag`` is then ignored and stored as
+            True; Lees–Edwards boxes pair particles within ``cells`` slabs in y).
         model: collision-frequency preset ``"gk"``/``"viscosity"`` or a model object.
         drag: compile the drag terms (gas: ζ2 = z ν2; impurity: ζ12 = z1 ν2). ``False`` only for
             elastic runs (α = 1, and α12 = 1 with the "gk" laws); checked against the parameters.
@@ -92,6 +96,24 @@ class Scene:
         # canonical order, no duplicates: keeps the scene hash stable
         object.__setattr__(self, "sample", tuple(s for s in SAMPLE_CHOICES if s in sample))
         choice("precision", self.precision, PRECISIONS)
+        if self.collisions == "hard_spheres":
+            self._check_hard_spheres()
+
+    def _check_hard_spheres(self):
+        from .collisions import HS_MIN_PARTICLES_PER_CELL as k
+
+        m = get_model(self.model)
+        if not hasattr(m, "K"):
+            raise ValueError(f"model: hard spheres are reduced with a preset's collision frequency "
+                             f"('gk', 'viscosity' or a CollisionModel), got {m.name!r}")
+        for name, n in (("particles", self.particles),) + tuple(
+                (f"impurities[{j}]", n) for j, n in enumerate(self.impurities)):
+            if n < k * self.cells:
+                raise ValueError(
+                    f"{name}: collisions='hard_spheres' needs at least {k} particles per collision "
+                    f"cell (cells={self.cells}), i.e. {name} >= {k * self.cells}; got {n}")
+        # the inelasticity is in the collision rule: no drag terms, whatever was asked
+        object.__setattr__(self, "drag", True)
 
     # ---- derived static properties (what the compiled step contains) ----
     @property

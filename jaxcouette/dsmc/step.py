@@ -38,7 +38,7 @@ from .collisions import CellMoments, SpeciesView, event_draws
 __all__ = ["SpeciesState", "State", "StepOutput", "init_state", "table_budgets", "grow_budgets",
            "draw_tables", "step_with_tables", "single_step", "as_key"]
 
-WALL_COLUMNS = (2, 1)  # wall re-emission: v_x, v_z normals, |v_y| from an exponential
+WALL_COLUMNS = (2, 1, 0)  # wall re-emission: v_x, v_z normals, |v_y| from an exponential
 
 
 class SpeciesState(NamedTuple):
@@ -231,12 +231,13 @@ def _uniform_rows(keys, rows, cols, dtype):
         return jax.vmap(lambda k: jax.random.uniform(k, (rows, cols), dtype))(keys)
 
 
-def _transform(u, n_normal):
+def _transform(u, n_normal, n_exp):
     """First ``n_normal`` columns -> standard normals (√2 erf⁻¹(2u − 1), as jax.random.normal),
-    the rest -> Exp(1) (−log(1 − u))."""
+    the next ``n_exp`` -> Exp(1) (−log(1 − u)), the rest stay uniforms in [0, 1)."""
     lo = jnp.nextafter(jnp.asarray(-1.0, u.dtype), jnp.asarray(0.0, u.dtype))
     normal = jnp.sqrt(jnp.asarray(2.0, u.dtype)) * jax.lax.erf_inv(jnp.maximum(2 * u[..., :n_normal] - 1, lo))
-    return jnp.concatenate([normal, -jnp.log1p(-u[..., n_normal:])], axis=-1)
+    expo = -jnp.log1p(-u[..., n_normal:n_normal + n_exp])
+    return jnp.concatenate([normal, expo, u[..., n_normal + n_exp:]], axis=-1)
 
 
 def draw_tables(scene, budgets, key, step):
@@ -250,9 +251,10 @@ def draw_tables(scene, budgets, key, step):
     k = jax.random.fold_in(key, step)
     keys = jax.vmap(lambda i: jax.random.fold_in(k, i))(jnp.arange(2 * S))
     out = []
-    for e, (nn, nx) in enumerate((scene.operator.event_columns, WALL_COLUMNS)):
-        u = _uniform_rows(keys[e::2], budgets[e], nn + nx, scene.dtype)
-        out.append(_transform(u, nn))
+    for e, cols in enumerate((scene.operator.event_columns, WALL_COLUMNS)):
+        nn, nx, nu = (tuple(cols) + (0,))[:3]
+        u = _uniform_rows(keys[e::2], budgets[e], nn + nx + nu, scene.dtype)
+        out.append(_transform(u, nn, nx))
     return tuple(out)
 
 
@@ -323,7 +325,7 @@ def step_with_tables(scene, params, state: State, tables, sample: bool):
         S = _cell_sums(_columns(c, names), idx, C)
         # density of a cell: count · (L/N)/(L/C) (mean density 1 for every species)
         moments.append(_moments(S, names, _mass(params, s), C / scene.species_particles[s]))
-        views.append(SpeciesView(c, idx, sp.aux))
+        views.append(SpeciesView(c, idx, sp.aux, sp.y))
     coll, wall = tables
     out = scene.operator.collide(scene, params, tuple(moments), tuple(views),
                                  tuple(coll[s] for s in range(len(views))))
