@@ -1,4 +1,5 @@
-r"""DSMC of the BGK-type kinetic model with drag (THEORY.md §9): the simulation that checks the theory.
+r"""DSMC of the BGK-type kinetic model with drag (THEORY.md §9), and of inelastic hard spheres
+(``collisions="hard_spheres"``: the Boltzmann and Boltzmann–Lorentz equations the model stands for).
 
 The input deck declares the physics, the values are data:
 
@@ -12,6 +13,8 @@ The input deck declares the physics, the values are data:
   covariances); :func:`profiles`; :func:`compare_with_theory` (theory at the measured a, with the error of the
   difference);
 * :func:`run_couette`, :func:`run_usf`: one call from physical settings to a measurement;
+* :func:`run_hcs`: the homogeneous cooling state (ζ*, a2, χ with error bars);
+  :func:`sonine_zeta_star`, :func:`sonine_a2` (first-Sonine hard-sphere values);
 * :func:`single_step` (one step, for inspection), :func:`throughput`, :class:`CompileCounter`.
 
 One compiled program per (scene, ensemble size, event-table sizes, devices): wall speeds, lengths,
@@ -27,7 +30,8 @@ import numpy as np
 
 from .._validate import scalar
 from ..models import CollisionModel, get_model
-from .collisions import OPERATORS, BGKDrag
+from .collisions import HS_CROSS_SECTION, OPERATORS, BGKDrag, HardSpheres
+from .hcs import HCSResult, run_hcs, sonine_a2, sonine_zeta_star
 from .measure import (GAS_FIELDS, IMPURITY_FIELDS, Jackknife, Measurement, RunInfo, TheoryComparison,
                       cell_moments, compare_with_theory, jackknife, measure, profiles)
 from .params import Params, make_params
@@ -43,6 +47,7 @@ __all__ = [
     "Throughput", "throughput", "CompileCounter", "Measurement", "RunInfo", "Jackknife",
     "GAS_FIELDS", "IMPURITY_FIELDS", "measure", "profiles", "cell_moments", "jackknife",
     "TheoryComparison", "compare_with_theory", "run_couette", "run_usf",
+    "HardSpheres", "HS_CROSS_SECTION", "HCSResult", "run_hcs", "sonine_a2", "sonine_zeta_star",
 ]
 
 
@@ -66,7 +71,8 @@ def _needs_drag(model, alpha, alpha12, n_imp):
 
 def couette(*, alpha, wall_speed, length, particles, wall_temperature=1.0, mass_ratio=None,
             size_ratio=1.0, alpha12=None, impurity_particles=None, model="gk", cells=100, dt=0.01,
-            sample=SAMPLE_CHOICES, sample_every=5, precision="float64", drag=None):
+            sample=SAMPLE_CHOICES, sample_every=5, precision="float64", drag=None,
+            collisions="bgk"):
     """Couette flow: ``(Scene, Params)`` in simulation units (``length`` = L and ``dt`` as in
     THEORY.md §9.1, not in mean free paths).
 
@@ -74,13 +80,15 @@ def couette(*, alpha, wall_speed, length, particles, wall_temperature=1.0, mass_
     ensemble (one member per entry). ``mass_ratio`` is one number per impurity species (a number:
     one species; a sequence: several tracers sharing the gas; an (E, species) array: per member);
     ``size_ratio``/``alpha12`` broadcast to it (``alpha12=None``: α12 = α). ``impurity_particles`` defaults to ``particles``. ``drag``
-    defaults to "needed by the parameters" (False only for an elastic run)."""
+    defaults to "needed by the parameters" (False only for an elastic run). ``collisions``:
+    ``"bgk"`` (the kinetic model) or ``"hard_spheres"`` (inelastic hard spheres; ``model`` then
+    fixes only the reduction of the results)."""
     n_imp = _n_impurities(mass_ratio)
     npart = particles if impurity_particles is None else impurity_particles
     if drag is None:
         drag = _needs_drag(model, alpha, alpha12, n_imp)
     scene = Scene(particles=particles, impurities=(npart,) * n_imp, boundary="walls", cells=cells,
-                  model=model, drag=drag, sample=tuple(sample), sample_every=sample_every,
+                  collisions=collisions, model=model, drag=drag, sample=tuple(sample), sample_every=sample_every,
                   precision=precision)
     params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=length, wall_speed=wall_speed,
                          wall_temperature=wall_temperature, alpha12=alpha12,
@@ -91,13 +99,18 @@ def couette(*, alpha, wall_speed, length, particles, wall_temperature=1.0, mass_
 
 def usf(*, alpha, shear_rate, particles, length=1.0, initial_temperature=1.0, model="gk", dt=0.01,
         sample_every=5, mass_ratio=None, size_ratio=1.0, alpha12=None, precision="float64",
-        drag=None):
-    """Homogeneous Lees–Edwards uniform shear flow (THEORY.md §9.6): ``(Scene, Params)``."""
+        drag=None, collisions="bgk", cells=None):
+    """Homogeneous Lees–Edwards uniform shear flow (THEORY.md §9.6): ``(Scene, Params)``.
+
+    ``cells``: collision slabs of a hard-sphere box (default ``particles // 500``, at least 1; the
+    moments stay box-global); BGK boxes have one cell."""
     n_imp = _n_impurities(mass_ratio)
     if drag is None:
         drag = _needs_drag(model, alpha, alpha12, n_imp)
+    if cells is None:
+        cells = max(1, particles // 500) if collisions == "hard_spheres" else 1
     scene = Scene(particles=particles, impurities=(particles,) * n_imp, boundary="lees_edwards",
-                  cells=1, model=model, drag=drag, sample_every=sample_every, precision=precision)
+                  cells=cells, collisions=collisions, model=model, drag=drag, sample_every=sample_every, precision=precision)
     params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=length, shear_rate=shear_rate,
                          initial_temperature=initial_temperature, alpha12=alpha12,
                          mass_ratio=None if mass_ratio is None else np.atleast_1d(mass_ratio),
@@ -109,7 +122,7 @@ def run_couette(*, alpha, wall_speed, wall_temperature=1.0, length=8.0 / MEAN_FR
                 particles=40_000, steps=40_000, key=0, mass_ratio=None, size_ratio=1.0,
                 alpha12=None, model="gk", transient=None, dt=0.01, cells=100, blocks=10,
                 sample_every=5, bulk_fraction=0.5, progress=None, devices=None,
-                precision="float64", checkpoint=None, return_result=False):
+                precision="float64", checkpoint=None, return_result=False, collisions="bgk"):
     r"""Couette DSMC run(s) + bulk measurement in one call.
 
     Geometry: diffuse plates at y = ±L/2 moving at ±wall_speed/2, both at ``wall_temperature``.
@@ -121,6 +134,11 @@ def run_couette(*, alpha, wall_speed, wall_temperature=1.0, length=8.0 / MEAN_FR
           mean density**, λ_w = √2 in simulation units (for any T_w): L_sim = length · √2.
           THEORY.md's run B2 (L = 8 in simulation units) is ``length = 8/√2 ≈ 5.657`` (default).
         * ``dt``: time step in units of the wall-gas collision time 1/ν2(n = 1, T_w) = T_w^{-1/2}.
+        * ``collisions="hard_spheres"``: the same geometry with inelastic hard spheres (Boltzmann
+          and Boltzmann–Lorentz DSMC); lengths are then in hard-sphere mean free paths
+          λ = 1/(√2 π n σ²) (also √2 in simulation units), ``dt`` in the same 1/(n T_w^{1/2}), and
+          ``model`` fixes only the reduction (ν2 of that preset): a, γ, η*, ... come out in the
+          preset's units, and another ``model`` gives the same trajectory.
 
     ``alpha``, ``wall_speed``, ``length``, ``wall_temperature``, ``dt`` may be 1-d sequences: the
     members of one ensemble run (one compiled program; ``devices`` spreads them). ``mass_ratio``:
@@ -156,7 +174,8 @@ def run_couette(*, alpha, wall_speed, wall_temperature=1.0, length=8.0 / MEAN_FR
         alpha=alpha, wall_speed=wall_speed, length=np.asarray(length, dtype=float) * MEAN_FREE_PATH,
         particles=particles, wall_temperature=wall_temperature, mass_ratio=mass_ratio,
         size_ratio=size_ratio, alpha12=alpha12, model=model, cells=cells,
-        dt=np.asarray(dt, dtype=float) / np.sqrt(T_w), sample_every=sample_every, precision=precision)
+        dt=np.asarray(dt, dtype=float) / np.sqrt(T_w), sample_every=sample_every, precision=precision,
+        collisions=collisions)
     res = simulate(scene, params, key=key, steps=steps, transient=transient, blocks=blocks,
                    progress=progress, devices=devices, checkpoint=checkpoint)
     m = measure(res, bulk_fraction=bulk_fraction)
@@ -165,7 +184,8 @@ def run_couette(*, alpha, wall_speed, wall_temperature=1.0, length=8.0 / MEAN_FR
 
 def run_usf(*, alpha, shear_rate=None, particles=20_000, steps=4000, key=0, model="gk",
             transient=None, dt=0.02, blocks=10, sample_every=2, mass_ratio=None, size_ratio=1.0,
-            alpha12=None, progress=None, devices=None, precision="float64", return_result=False):
+            alpha12=None, progress=None, devices=None, precision="float64", return_result=False,
+            collisions="bgk"):
     r"""Homogeneous Lees–Edwards uniform shear flow (THEORY.md §9.6) + measurement.
 
     The box starts at T = 1 (ν = 1 at unit density); the temperature then evolves until the reduced
@@ -180,11 +200,13 @@ def run_usf(*, alpha, shear_rate=None, particles=20_000, steps=4000, key=0, mode
     z = float(get_model(model).z(float(alpha)))
     if shear_rate is None:
         shear_rate = (1.5 * z * (1 + z) ** 2) ** 0.5
+        if collisions == "hard_spheres":  # a_th of the preset in simulation units (T = n = 1)
+            shear_rate *= (1.0 + alpha) * get_model(model).K * HS_CROSS_SECTION / np.pi
     if transient is None:
         transient = steps // 4
     scene, params = usf(alpha=alpha, shear_rate=shear_rate, particles=particles, model=model, dt=dt,
                         sample_every=sample_every, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                        alpha12=alpha12, precision=precision)
+                        alpha12=alpha12, precision=precision, collisions=collisions)
     res = simulate(scene, params, key=key, steps=steps, transient=transient, blocks=blocks,
                    progress=progress, devices=devices)
     m = measure(res)

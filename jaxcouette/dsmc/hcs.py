@@ -82,6 +82,7 @@ class HCSResult(NamedTuple):
     particles: int
     wall_time: float
     compile_time: float
+    budgets: tuple
 
 
 def _energies(scene, params, species):
@@ -147,7 +148,8 @@ class _HCSParams(NamedTuple):
 
 def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_ratio=None,
             size_ratio=1.0, alpha12=None, impurity_particles=None, transient=None, blocks=10,
-            dt=0.02, cells=None, model="gk", chunk_steps=2000, precision="float64") -> HCSResult:
+            dt=0.02, cells=None, model="gk", chunk_steps=2000, precision="float64",
+            tables=None) -> HCSResult:
     r"""DSMC of the homogeneous cooling state: ζ* = ζ/ν0, a2 and (with tracers) χ = T1/T2.
 
     Args:
@@ -168,6 +170,8 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
             spheres (ν0 is the elastic hard-sphere value), nor for BGK.
         chunk_steps: steps per call of the compiled program (changes no bit).
         precision: "float64" or "float32" particles.
+        tables: initial event-table rows (collision, wall) (default: estimated); a speed knob that
+            changes no result (``HCSResult.budgets`` of an earlier run reuses its program).
 
     Returns:
         :class:`HCSResult`. One compiled program per (particles, tracers, cells, table sizes):
@@ -202,7 +206,12 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
     params = check_params(scene, params)
     nu0 = float(scene.operator.nu0_coefficient(scene, params))
     hp = _HCSParams(*(jnp.asarray(v, jnp.float64) for v in params), jnp.asarray(nu0))
-    budgets = table_budgets(scene, params)
+    if tables is None:
+        budgets = table_budgets(scene, params)
+    else:
+        budgets = tuple(int(scalar("tables", t, 1, integer=True)) for t in tables)
+        if len(budgets) != 2:
+            raise ValueError(f"tables must be (collision rows, wall rows), got {tables!r}")
     t0 = time.perf_counter()
     block_len = (steps - transient) // blocks
     transient = steps - block_len * blocks
@@ -252,4 +261,5 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
         if np.ndim(mass_ratio) == 0:
             chi, chi_err = float(chi[0]), float(chi_err[0])
     return HCSResult(float(full[0]), float(err[0]), float(full[1]), float(err[1]), chi, chi_err,
-                     bv, int(steps), int(transient), int(particles), wall, cc.seconds)
+                     bv, int(steps), int(transient), int(particles), wall, cc.seconds,
+                     tuple(budgets))

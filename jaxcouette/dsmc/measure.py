@@ -8,7 +8,8 @@ normalised to the species' mean density, :math:`m_2 = 1`):
     P_{ij} = m n (E_{ij} - u_iu_j),\qquad T = P_{kk}/(3n),\qquad
     q_i = \frac{mn}{2}\big[E_{|v|^2 i} - 2u_jE_{ij} - u_iE_{kk} + 2u_i|\mathbf u|^2\big].
 
-Couette: :math:`\nu_2 = n_2T_2^{1/2}` (c = 1), :math:`s(y) = \int_0^y\nu_2\,dy'` (trapezoid, s = 0 at
+Couette: :math:`\nu_2 = c\,n_2T_2^{1/2}` (BGK: c = 1; hard spheres: c = (1+α)Kσ2² of the scene's
+preset, the only place the preset enters a hard-sphere result), :math:`s(y) = \int_0^y\nu_2\,dy'` (trapezoid, s = 0 at
 mid-channel), bulk = the central ``bulk_fraction`` of the channel; least-squares fits
 :math:`u_x = u_0 + a s`, :math:`T_2 = c_0 + c_1 s + c_2 s^2`, :math:`\gamma = -c_2/m_2`;
 
@@ -259,8 +260,15 @@ def _fields(result, s, S, nblocks):
                         particles=sc.species_particles[s], mass=m)
 
 
-def _scaled_coordinate(y, n, T):
-    nu = n * np.sqrt(np.maximum(T, 0.0))
+def _nu_coefficient(result):
+    """ν2/(n2 T2^{1/2}) of the run's operator in the scene's preset (1 for BGK; hard spheres: the
+    preset's law with the particles' diameter, THEORY.md §2) — the only place the preset enters a
+    hard-sphere result."""
+    return float(np.asarray(result.scene.operator.nu_coefficient(result.scene, result.params)))
+
+
+def _scaled_coordinate(y, n, T, c=1.0):
+    nu = c * n * np.sqrt(np.maximum(T, 0.0))
     s = np.concatenate([[0.0], np.cumsum(0.5 * (nu[1:] + nu[:-1]) * np.diff(y))])
     return s - np.interp(0.0, y, s)
 
@@ -284,7 +292,7 @@ def profiles(result, species="gas", *, member=None):
     f = _fields(result, s, result.sums[name].sum(0), nb)
     f["y"] = _cell_centres(result)
     g = _fields(result, 0, result.sums["gas"].sum(0), nb) if s else f
-    f["s"] = _scaled_coordinate(f["y"], g["n"], g["T"])
+    f["s"] = _scaled_coordinate(f["y"], g["n"], g["T"], _nu_coefficient(result))
     return f
 
 
@@ -302,7 +310,7 @@ def _estimate_couette(result, sums, nb, bulk_fraction, centre_exclusion):
     L = float(result.params.length)
     g = _fields(result, 0, sums["gas"], nb)
     y = _cell_centres(result)
-    s = _scaled_coordinate(y, g["n"], g["T"])
+    s = _scaled_coordinate(y, g["n"], g["T"], _nu_coefficient(result))
     bulk = np.abs(y) < bulk_fraction * L / 2
     sb = s[bulk]
     a = np.polyfit(sb, g["u"][bulk, 0], 1)[0]
@@ -344,7 +352,7 @@ def _estimate_usf(result, sums, nb):
     g = _fields(result, 0, sums["gas"], nb)
     n, T, P = g["n"][0], g["T"][0], g["P"][0]
     p = n * T
-    a = float(result.params.shear_rate) / (n * math.sqrt(T))
+    a = float(result.params.shear_rate) / (_nu_coefficient(result) * n * math.sqrt(T))
     out = {"a": a, "gamma": 0.0, "eta": -P[0, 1] / (p * a), "N": (P[0, 0] - P[1, 1]) / p,
            "M": (P[2, 2] - P[1, 1]) / p, "Pyy": P[1, 1] / p, "kappa": np.nan, "phi": np.nan,
            "p_spread": 0.0}
