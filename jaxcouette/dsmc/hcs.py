@@ -97,9 +97,10 @@ def _energies(scene, params, species):
 
 
 @partial(jax.jit, static_argnums=(0, 1))
-def _hcs_chunk(scene, budgets, state, params, n):
-    """``n`` rescaled HCS steps; returns (state, sums (3 + tracers,), max event counts (S, 2)):
-    sums of ζ*_step, <c²>, <c⁴> (gas) and T_j of each tracer."""
+def _hcs_chunk(scene, budgets, state, acc0, params, n):
+    """``n`` rescaled HCS steps; returns (state, acc0 + sums (3 + tracers,), max event counts
+    (S, 2)): sums of ζ*_step, <c²>, <c⁴> (gas) and T_j/T2 of each tracer. The accumulator travels
+    through the program, so the chunking changes no bit of it."""
     def body(i, carry):
         st, acc, mx = carry
         u2, e0 = _energies(scene, params, st.species)
@@ -125,7 +126,6 @@ def _hcs_chunk(scene, budgets, state, params, n):
             row.append(m * jnp.mean(jnp.sum(d * d, axis=1)) / 3.0 / T2)
         return st, acc + jnp.stack(row), jnp.maximum(mx, cnt)
 
-    acc0 = jnp.zeros((3 + scene.n_impurities,), jnp.float64)
     mx0 = jnp.zeros((len(scene.species), 2), jnp.int32)
     return jax.lax.fori_loop(0, n, body, (state, acc0, mx0))
 
@@ -221,12 +221,12 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
         pos = 0
         plan = [(transient, False)] + [(block_len, True)] * blocks
         for n_tot, keep in plan:
-            acc = 0.0
+            acc = jnp.zeros((3 + n_imp,), jnp.float64)
             done = 0
             while done < n_tot:
                 n = min(chunk_steps, n_tot - done)
                 while True:
-                    st2, a, mx = _hcs_chunk(scene, budgets, st, hp, np.int32(n))
+                    st2, a, mx = _hcs_chunk(scene, budgets, st, acc, hp, np.int32(n))
                     used = np.asarray(mx)
                     over = bool(np.any(used.max(axis=0) > np.asarray(budgets)))
                     new = grow_budgets(budgets, used, scene.species_particles)
@@ -236,12 +236,11 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
                     budgets = new
                     if not over:
                         break
-                st = st2
-                acc = acc + np.asarray(a)
+                st, acc = st2, a
                 done += n
                 pos += n
             if keep:
-                rows.append(acc / n_tot)
+                rows.append(np.asarray(acc) / n_tot)
         jax.block_until_ready(st.species[0].v)
     wall = time.perf_counter() - t0
     R = np.asarray(rows)  # (B, 3 + T): mean ζ*, <c²>, <c⁴>, χ_j per block

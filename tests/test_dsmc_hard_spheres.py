@@ -1,0 +1,203 @@
+"""Tests of the inelastic-hard-sphere DSMC (``collisions="hard_spheres"``) and of ``dsmc.run_hcs``.
+
+References that do not come from the kinetic model (hard-coded or computed here; the package never
+reads the spec at run time):
+
+* HCS cooling rate, first Sonine approximation: ζ* = (5/12)(1 − α²)(1 + 3a2/16), with the van Noije
+  & Ernst cumulant a2 = 16(1−α)(1−2α²)/(9 + 24d − α(41 − 8d) + 30(1−α)α²), d = 3 (written out
+  again below, independently of ``dsmc.sonine_a2``);
+* tracer HCS temperature ratio, Maxwellian approximation (Garzó & Dufty): the root χ of
+  ζ_gas = ζ_tracer with the local-equilibrium cooling rates of inelastic hard spheres
+  (THEORY.md §1.2: ζ12 ∝ ((1+ω)/2)² v12 μ21 (1+α12)[2 − μ21(1+α12)(1 + μ/χ)], ζ2 ∝ (1 − α²));
+  1.4453 at μ = 2 and 0.7520 at μ = 0.5 for α = α12 = 0.5, ω = 1.
+"""
+import math
+
+import jax
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from jaxcouette import dsmc
+
+
+def sonine_a2(alpha, d=3):
+    return 16 * (1 - alpha) * (1 - 2 * alpha**2) / (9 + 24 * d - alpha * (41 - 8 * d)
+                                                     + 30 * (1 - alpha) * alpha**2)
+
+
+def sonine_zeta(alpha):
+    return 5 / 12 * (1 - alpha**2) * (1 + 3 * sonine_a2(alpha) / 16)
+
+
+def chi_maxwellian(*, alpha, alpha12, mu, omega=1.0):
+    mu21 = 1 / (1 + mu)
+
+    def f(chi):
+        tracer = ((1 + omega) / 2) ** 2 * math.sqrt(2 * (1 + chi / mu)) * mu21 * (1 + alpha12) * (
+            2 - mu21 * (1 + alpha12) * (1 + mu / chi))
+        return tracer - (1 - alpha**2)
+
+    return brentq(f, 0.05, 20.0, xtol=1e-14)
+
+
+def test_reference_values():
+    assert chi_maxwellian(alpha=0.5, alpha12=0.5, mu=2.0) == pytest.approx(1.4453358690, abs=1e-9)
+    assert chi_maxwellian(alpha=0.5, alpha12=0.5, mu=0.5) == pytest.approx(0.7520, abs=1e-4)
+    assert dsmc.sonine_a2(0.5) == pytest.approx(sonine_a2(0.5), rel=1e-14)
+    assert dsmc.sonine_zeta_star(0.7) == pytest.approx(sonine_zeta(0.7), rel=1e-14)
+
+
+# ------------------------------------------------------------------------------ HCS (fast)
+@pytest.fixture(scope="module")
+def hcs():
+    """α = α12 = 0.5, two tracers (μ = 2 and 0.5, ω = 1) sharing one gas; 4000 particles each."""
+    return dsmc.run_hcs(alpha=0.5, particles=4000, steps=2100, transient=600, blocks=10, key=0,
+                        mass_ratio=(2.0, 0.5), alpha12=0.5)
+
+
+def test_hcs_cooling_rate(hcs):
+    # tolerance from the error bar: 4 jackknife standard errors (the statistical part; ~0.5 %
+    # at this size) plus 1 % for the first-Sonine truncation and the O(Δt) step error
+    z0 = sonine_zeta(0.5)
+    assert abs(hcs.zeta_star - z0) < 4 * hcs.zeta_star_err + 0.01 * z0, (hcs.zeta_star, hcs.zeta_star_err)
+    assert hcs.zeta_star_err < 0.01 * z0
+    # a2: positive and near the Sonine value 0.0525 (published DSMC at α = 0.5: 0.04–0.05);
+    # 4 standard errors + 0.02 for the Sonine truncation
+    assert hcs.a2 > 0
+    assert abs(hcs.a2 - sonine_a2(0.5)) < 4 * hcs.a2_err + 0.02, (hcs.a2, hcs.a2_err)
+
+
+def test_hcs_tracer_temperature_ratio(hcs):
+    # Maxwellian approximation vs DSMC: a few per cent at most (the deviation is the physics of
+    # the non-Gaussian tracer distribution), plus 4 standard errors
+    for j, mu in enumerate((2.0, 0.5)):
+        ref = chi_maxwellian(alpha=0.5, alpha12=0.5, mu=mu)
+        assert abs(hcs.chi[j] - ref) < 0.03 * ref + 4 * hcs.chi_err[j], (mu, hcs.chi[j], hcs.chi_err[j], ref)
+
+
+def test_hcs_bgk_is_exact_and_preset_independent():
+    """The kinetic model's HCS is an exact Maxwellian with ζ* = (5/12)(1 − α²) in either preset."""
+    for model in ("gk", "viscosity"):
+        r = dsmc.run_hcs(alpha=0.6, particles=500, steps=40, transient=10, blocks=3, key=1,
+                         collisions="bgk", model=model)
+        assert r.zeta_star == pytest.approx(5 / 12 * (1 - 0.36), rel=1e-10)
+
+
+def test_hcs_reproducible_chunking_and_no_recompilation(hcs):
+    kw = dict(alpha=0.5, particles=1000, steps=120, transient=20, blocks=4, mass_ratio=2.0)
+    r1 = dsmc.run_hcs(key=3, **kw)
+    r2 = dsmc.run_hcs(key=3, chunk_steps=7, **kw)
+    r3 = dsmc.run_hcs(key=4, **kw)
+    assert np.array_equal(r1.block_values, r2.block_values)
+    assert not np.array_equal(r1.block_values, r3.block_values)
+    # new values of α, α12, μ, ω reuse the compiled program
+    with dsmc.CompileCounter() as cc:
+        r4 = dsmc.run_hcs(key=5, tables=r1.budgets, **dict(kw, alpha=0.8, mass_ratio=3.0),
+                          alpha12=0.7, size_ratio=1.3)
+    assert cc.count == 0, cc.count
+    assert 0 < r4.zeta_star < 0.3
+
+
+# --------------------------------------------------------------------------- Couette scenes
+def couette(**kw):
+    args = dict(alpha=0.5, wall_speed=6.0, length=8.0, particles=1200, cells=40, dt=0.01,
+                collisions="hard_spheres")
+    args.update(kw)
+    return dsmc.couette(**args)
+
+
+RUN = dict(key=11, steps=120, transient=20, blocks=4)
+
+
+@pytest.fixture(scope="module")
+def hs_run():
+    scene, params = couette(mass_ratio=2.0)
+    return dsmc.simulate(scene, params, **RUN)
+
+
+def test_same_key_same_bits_and_chunking(hs_run):
+    scene, params = couette(mass_ratio=2.0)
+    r2 = dsmc.simulate(scene, params, chunk_steps=13, **RUN)
+    for name in scene.species:
+        assert np.array_equal(hs_run.sums[name], r2.sums[name])
+    r3 = dsmc.simulate(scene, params, **dict(RUN, key=12))
+    assert not np.array_equal(hs_run.sums["gas"], r3.sums["gas"])
+    # a smaller first table (overflow, redo) changes no bit
+    r4 = dsmc.simulate(scene, params, tables=(40, 64), **RUN)
+    assert np.array_equal(hs_run.state.species[1].v, r4.state.species[1].v)
+
+
+def test_gas_unaffected_by_tracers(hs_run):
+    scene, params = couette()
+    alone = dsmc.simulate(scene, params, **RUN)
+    assert np.array_equal(alone.sums["gas"], hs_run.sums["gas"])
+    assert np.array_equal(alone.state.gas.v, hs_run.state.gas.v)
+
+
+def test_model_changes_only_the_reduction(hs_run):
+    """model= never changes the simulated system; the reductions differ by ν_gk/ν_visc = 5/3."""
+    scene, params = couette(mass_ratio=2.0, model="viscosity")
+    r = dsmc.simulate(scene, params, **RUN)
+    assert np.array_equal(r.state.species[1].v, hs_run.state.species[1].v)
+    assert np.array_equal(r.sums["impurity0"], hs_run.sums["impurity0"])
+    m_gk, m_v = dsmc.measure(hs_run), dsmc.measure(r)
+    assert m_gk.a / m_v.a == pytest.approx(3 / 5, rel=1e-12)
+    assert m_gk.eta / m_v.eta == pytest.approx(5 / 3, rel=1e-12)
+    assert m_gk.N == pytest.approx(m_v.N, rel=1e-12)
+    assert np.allclose(m_gk.chi, m_v.chi, rtol=1e-12)
+
+
+def test_hard_sphere_collisions_conserve_momentum_and_elastic_energy():
+    scene, params = dsmc.usf(alpha=1.0, shear_rate=0.0, particles=2000, collisions="hard_spheres",
+                             cells=4, dt=0.05)
+    st = dsmc.init_state(scene, params, 0)
+    out = jax.jit(lambda s: dsmc.single_step(scene, params, s))(st)
+    v0, v1 = np.asarray(st.gas.v), np.asarray(out.state.gas.v)
+    assert np.count_nonzero(np.any(v0 != v1, axis=1)) > 50  # collisions happened
+    assert np.allclose(v0.sum(0), v1.sum(0), atol=1e-10)
+    assert np.sum(v0**2) == pytest.approx(np.sum(v1**2), rel=1e-12)
+
+
+def test_bad_input_names_the_parameter():
+    with pytest.raises(ValueError, match="collisions"):
+        dsmc.Scene(particles=1000, collisions="maxwell")
+    with pytest.raises(ValueError, match="collisions"):
+        dsmc.run_hcs(alpha=0.5, particles=1000, steps=100, key=0, collisions="hard-spheres")
+    with pytest.raises(ValueError, match="particles"):  # 5 per cell
+        dsmc.Scene(particles=500, cells=100, collisions="hard_spheres")
+    with pytest.raises(ValueError, match="impurities"):
+        dsmc.Scene(particles=5000, impurities=(200,), cells=100, collisions="hard_spheres")
+    with pytest.raises(ValueError, match="particles"):
+        dsmc.run_hcs(alpha=0.5, particles=100, cells=20, steps=100, key=0)
+    with pytest.raises(ValueError, match="alpha12"):
+        dsmc.run_hcs(alpha=0.5, particles=1000, steps=100, key=0, mass_ratio=2.0, alpha12=1.5)
+    with pytest.raises(ValueError, match="size_ratio"):
+        dsmc.run_hcs(alpha=0.5, particles=1000, steps=100, key=0, mass_ratio=2.0, size_ratio=-1.0)
+    with pytest.raises(ValueError, match="alpha12"):
+        couette(mass_ratio=2.0, alpha12=0.0)
+    with pytest.raises(ValueError, match="size_ratio"):
+        couette(mass_ratio=2.0, size_ratio=0.0)
+    with pytest.raises(ValueError, match="alpha"):
+        dsmc.run_hcs(alpha=0.0, particles=1000, steps=100, key=0)
+
+
+# ------------------------------------------------------------------------------ slow validation
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", [0.5, 0.7, 0.8, 0.9])
+def test_hcs_cooling_rate_validation(alpha):
+    """ζ* within 1 % or 3 standard errors of the first-Sonine value (issue 11)."""
+    r = dsmc.run_hcs(alpha=alpha, particles=20_000, steps=6000, transient=1000, blocks=10, key=2)
+    z0 = sonine_zeta(alpha)
+    assert abs(r.zeta_star - z0) < max(0.01 * z0, 3 * r.zeta_star_err), (alpha, r.zeta_star, r.zeta_star_err, z0)
+
+
+@pytest.mark.slow
+def test_elastic_viscosity_couette():
+    """Elastic hard spheres at small shear: η = −P_xy/∂_y u_x against the Chapman–Enskog value
+    1.016 η0 (first correction), η0 = (5/16σ²)(mT/π)^{1/2}; in the "gk" reduction η/η0 =
+    η* ν_gk/ν0 = (5/3) η*. Allowance 3 % (Knudsen layers, finite shear, statistics)."""
+    m = dsmc.run_couette(alpha=1.0, wall_speed=1.5, length=20.0, particles=40_000, cells=100,
+                         steps=12_000, key=3, collisions="hard_spheres")
+    ratio = 5 / 3 * m.eta
+    assert abs(ratio - 1.016) < 0.03 + 3 * 5 / 3 * m.eta_err, (ratio, m.eta_err)
