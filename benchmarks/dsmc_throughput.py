@@ -1,5 +1,6 @@
 """DSMC throughput: one system, single run vs ensemble of 4, one vs two (forced host) devices,
-float64 vs float32 particles; and (``--accuracy``) what float32 does to γ, η*, χ.
+float64 vs float32 particles, the kinetic model (``bgk``) vs inelastic hard spheres
+(``hard_spheres``: Bird's NTC, the same geometry); and (``--accuracy``) what float32 does to γ, η*, χ.
 
 System: Couette B2 of THEORY.md §9.5 (gk, α = α12 = 0.5, μ = 2, L = 8, U_w = 20, 100 cells,
 Δt = 0.01), ``--particles`` per species. Speed = particle-updates per second of all species and
@@ -19,18 +20,20 @@ import os
 import subprocess
 import sys
 
-CONFIGS = [  # (ensemble, devices, precision)
-    (1, 1, "float64"), (4, 1, "float64"), (4, 2, "float64"),
-    (1, 1, "float32"), (4, 1, "float32"), (4, 2, "float32"),
+CONFIGS = [  # (ensemble, devices, precision, collisions)
+    (1, 1, "float64", "bgk"), (4, 1, "float64", "bgk"), (4, 2, "float64", "bgk"),
+    (1, 1, "float32", "bgk"), (4, 1, "float32", "bgk"), (4, 2, "float32", "bgk"),
+    (1, 1, "float64", "hard_spheres"), (4, 1, "float64", "hard_spheres"),
+    (1, 1, "float32", "hard_spheres"),
 ]
 
 
-def setup(particles, ensemble, precision, key_offset=0):
+def setup(particles, ensemble, precision, key_offset=0, collisions="bgk"):
     from jaxcouette import dsmc
 
     E = ensemble
     return dsmc.couette(alpha=0.5, wall_speed=[20.0] * E if E > 1 else 20.0, length=8.0, particles=particles,
-                        mass_ratio=2.0, precision=precision)
+                        mass_ratio=2.0, precision=precision, collisions=collisions)
 
 
 def one(cfg):
@@ -40,7 +43,8 @@ def one(cfg):
     jax.config.update("jax_enable_x64", True)
     from jaxcouette import dsmc
 
-    scene, params = setup(cfg["particles"], cfg["ensemble"], cfg["precision"])
+    scene, params = setup(cfg["particles"], cfg["ensemble"], cfg["precision"],
+                          collisions=cfg.get("collisions", "bgk"))
     t = dsmc.throughput(scene, params, steps=cfg["steps"], devices=cfg["devices"] if cfg["devices"] > 1 else None)
     print(json.dumps(dict(cfg, updates_per_s=t.updates_per_s, ms_per_step=1e3 * t.seconds_per_step,
                           compile_s=t.compile_seconds)))
@@ -100,6 +104,8 @@ def main():
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--accuracy", action="store_true", help="float32 vs float64 results at B2 instead")
+    ap.add_argument("--collisions", default="all", choices=("all", "bgk", "hard_spheres"),
+                    help="which operator's rows to measure")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="out")
     args = ap.parse_args()
@@ -109,18 +115,22 @@ def main():
         return accuracy(args)
     best = {}
     for rnd in range(args.rounds):
-        for E, D, prec in CONFIGS:
-            cfg = dict(ensemble=E, devices=D, precision=prec, particles=args.particles, steps=args.steps)
+        for E, D, prec, coll in CONFIGS:
+            if args.collisions not in ("all", coll):
+                continue
+            cfg = dict(ensemble=E, devices=D, precision=prec, collisions=coll, particles=args.particles,
+                       steps=args.steps)
             env = dict(os.environ)
             if D > 1:
                 env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={D}"
             out = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], env=env,
                                  capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
             r = json.loads(out)
-            k = (E, D, prec)
+            k = (E, D, prec, coll)
             if k not in best or r["updates_per_s"] > best[k]["updates_per_s"]:
                 best[k] = r
-            print(f"round {rnd + 1}: ensemble {E}, {D} device(s), {prec}: {r['updates_per_s']:.3g} updates/s",
+            print(f"round {rnd + 1}: {coll}, ensemble {E}, {D} device(s), {prec}: "
+                  f"{r['updates_per_s']:.3g} updates/s",
                   flush=True)
     import jax
 
@@ -130,15 +140,20 @@ def main():
     print("\n" + machine_line())
     print(f"B2 system, {args.particles} particles per species (gas + impurity), {args.steps} timed steps, "
           f"best of {args.rounds} interleaved rounds")
-    base = best[(1, 1, "float64")]["updates_per_s"]
-    print(f"{'ensemble':>8s} {'devices':>7s} {'precision':>9s} {'updates/s':>10s} {'ms/step':>8s} {'vs single f64':>13s} {'compile s':>9s}")
+    cores = os.cpu_count() or 1
+    print(f"{'collisions':>12s} {'ensemble':>8s} {'devices':>7s} {'precision':>9s} {'updates/s':>10s} "
+          f"{'per core':>9s} {'ms/step':>8s} {'vs single f64':>13s} {'compile s':>9s}   ({cores} cores)")
     rows = []
-    for E, D, prec in CONFIGS:
-        r = best[(E, D, prec)]
+    for E, D, prec, coll in CONFIGS:
+        if (E, D, prec, coll) not in best:
+            continue
+        r = best[(E, D, prec, coll)]
+        base = best.get((1, 1, "float64", coll), r)["updates_per_s"]
         r["speedup"] = r["updates_per_s"] / base
+        r["updates_per_s_per_core"] = r["updates_per_s"] / cores
         rows.append(r)
-        print(f"{E:8d} {D:7d} {prec:>9s} {r['updates_per_s']:10.3g} {r['ms_per_step']:8.2f} {r['speedup']:13.2f} "
-              f"{r['compile_s']:9.1f}")
+        print(f"{coll:>12s} {E:8d} {D:7d} {prec:>9s} {r['updates_per_s']:10.3g} {r['updates_per_s_per_core']:9.3g} "
+              f"{r['ms_per_step']:8.2f} {r['speedup']:13.2f} {r['compile_s']:9.1f}")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "dsmc_throughput.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -8,6 +8,8 @@ Subcommands::
     jaxcouette fit data.csv [--params alpha] [--out estimates.json]
     jaxcouette simulate --alpha 0.5 --wall-speed 20 --length 5.657 --mass-ratio 2 --out run.json
     jaxcouette simulate ... --checkpoint run.ckpt.npz      # restart file; --resume run.ckpt.npz continues
+    jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
+    jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -309,12 +311,13 @@ def cmd_simulate(args):
                                   particles=args.particles, steps=args.steps, key=args.key,
                                   mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
                                   alpha12=args.alpha12, model=args.model, precision=args.precision,
-                                  checkpoint=args.checkpoint, progress=True, return_result=True)
+                                  checkpoint=args.checkpoint, progress=True, return_result=True,
+                                  collisions=args.collisions)
         settings = dict(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
                         L_sim=length * dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
                         key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
                         alpha12=args.alpha12, model=args.model, precision=args.precision,
-                        command=" ".join([PROG] + list(args.argv)))
+                        collisions=args.collisions, command=" ".join([PROG] + list(args.argv)))
     _print_measurement(m)
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -322,6 +325,31 @@ def cmd_simulate(args):
     out.write_text(json.dumps(_jsonable(dict(meta, results=m.rows()[0], measurement=m.to_dict(),
                                              wall_time=res.wall_time)), indent=2))
     print(f"wrote {out}")
+    return 0
+
+
+def cmd_compare(args):
+    from .comparison import COMPARE_RUNS, compare_hard_spheres
+
+    runs = COMPARE_RUNS
+    if args.wall_speeds is not None or args.l_sim is not None:
+        uw = args.wall_speeds or [u for u, _ in COMPARE_RUNS]
+        ls = args.l_sim or [L for _, L in COMPARE_RUNS]
+        if len(ls) == 1:
+            ls = ls * len(uw)
+        if len(ls) != len(uw):
+            raise CLIError(f"--l-sim needs one value or one per wall speed ({len(uw)}), got {len(ls)}")
+        runs = tuple(zip(uw, ls))
+    print(f"[compare] hard spheres vs kinetic model: alpha = alpha12 = {args.alpha:g}, omega = 1, "
+          f"mu = 2, 0.5; runs (U_w, L_sim) = {list(runs)}; {args.particles} particles/species, "
+          f"{args.steps} steps ...", flush=True)
+    r = compare_hard_spheres(out=args.out, alpha=args.alpha, runs=runs, particles=args.particles,
+                             steps=args.steps, key=args.key, kinetic_model=not args.no_kinetic_model,
+                             figures=not args.no_figures, progress=True)
+    for name, s in r.summary.items():
+        print(f"{name:26s} " + "  ".join(f"{k}: {v['mean_rel_diff'] * 100:.1f}%" for k, v in s.items()))
+    for p in r.paths:
+        print(f"wrote {p}")
     return 0
 
 
@@ -384,8 +412,22 @@ def build_parser():
                    help="particle state precision (cell sums stay float64)")
     m.add_argument("--checkpoint", default=None, metavar="NPZ", help="write a restart file during the run")
     m.add_argument("--resume", default=None, metavar="NPZ", help="continue a run from its restart file")
+    m.add_argument("--collisions", default="bgk", choices=["bgk", "hard_spheres"],
+                   help="kinetic model (bgk) or inelastic hard spheres")
     m.add_argument("--out", default="results.json")
     m.set_defaults(func=cmd_simulate)
+
+    c = sub.add_parser("compare", help="Couette DSMC of inelastic hard spheres vs the kinetic model")
+    c.add_argument("--out", required=True, help="output directory")
+    c.add_argument("--alpha", type=float, default=0.5, help="alpha = alpha12 (seed: 0.5)")
+    c.add_argument("--wall-speeds", type=_floats, default=None, help="U_w list (default 7,12,20,30,45)")
+    c.add_argument("--l-sim", type=_floats, default=None, help="L_sim list (or one value)")
+    c.add_argument("--particles", type=_positive_int, default=10_000)
+    c.add_argument("--steps", type=_positive_int, default=8000)
+    c.add_argument("--key", type=int, default=0)
+    c.add_argument("--no-kinetic-model", action="store_true", help="skip the kinetic-model DSMC")
+    c.add_argument("--no-figures", action="store_true")
+    c.set_defaults(func=cmd_compare)
     return p
 
 
@@ -400,7 +442,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare); see 'jaxcouette --help'")
         args.argv = argv
         return args.func(args)
     except (CLIError, ValueError, PrecisionError) as e:

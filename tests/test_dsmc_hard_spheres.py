@@ -195,9 +195,10 @@ def test_hcs_cooling_rate_validation(alpha):
 @pytest.mark.slow
 def test_elastic_viscosity_couette():
     """Elastic hard spheres at small shear: η = −P_xy/∂_y u_x against the Chapman–Enskog value
-    1.016 η0 (first correction), η0 = (5/16σ²)(mT/π)^{1/2}; in the "gk" reduction η/η0 =
-    η* ν_gk/ν0 = (5/3) η*. Allowance 3 % (Knudsen layers, finite shear, statistics)."""
+    1.016 η0 (first correction), η0 = (5/16σ²)(mT/π)^{1/2}. η* = η ν/p, and in the "gk"
+    reduction ν = (5/6)(1 + α) p/η0, so η/η0 = (3/5) η*. Allowance 3 % (Knudsen layers, finite
+    shear) + 3 standard errors. Measured: 1.032 ± 0.023 (40 000 particles, 12 000 steps)."""
     m = dsmc.run_couette(alpha=1.0, wall_speed=1.5, length=20.0, particles=40_000, cells=100,
                          steps=12_000, key=3, collisions="hard_spheres")
-    ratio = 5 / 3 * m.eta
-    assert abs(ratio - 1.016) < 0.03 + 3 * 5 / 3 * m.eta_err, (ratio, m.eta_err)
+    ratio = 3 / 5 * m.eta
+    assert abs(ratio - 1.016) < 0.03 + 3 * 3 / 5 * m.eta_err, (ratio, m.eta_err)
