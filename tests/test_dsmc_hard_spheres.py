@@ -11,6 +11,7 @@ reads the spec at run time):
   (THEORY.md §1.2: ζ12 ∝ ((1+ω)/2)² v12 μ21 (1+α12)[2 − μ21(1+α12)(1 + μ/χ)], ζ2 ∝ (1 − α²));
   1.4453 at μ = 2 and 0.7520 at μ = 0.5 for α = α12 = 0.5, ω = 1.
 """
+import json
 import math
 
 import jax
@@ -202,3 +203,19 @@ def test_elastic_viscosity_couette():
                          steps=12_000, key=3, collisions="hard_spheres")
     ratio = 3 / 5 * m.eta
     assert abs(ratio - 1.016) < 0.03 + 3 * 3 / 5 * m.eta_err, (ratio, m.eta_err)
+
+
+@pytest.mark.slow
+def test_compare_cli_writes_csv_json_figures(tmp_path):
+    """`jaxcouette compare` end to end at tiny size (the numbers are not converged here)."""
+    from jaxcouette.cli import main
+
+    rc = main(["compare", "--out", str(tmp_path), "--particles", "1000", "--steps", "200",
+               "--wall-speeds", "12,20", "--l-sim", "10,8"])
+    assert rc == 0
+    meta = json.loads((tmp_path / "comparison.json").read_text())
+    assert set(meta["settings"]["summary"]) == {"bgk/gk", "hard_spheres/gk", "hard_spheres/viscosity"}
+    rows = (tmp_path / "comparison.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 2 * 2  # (operator, reduction) x wall speeds x tracers
+    for stem in ("compare_fig1a_gamma", "compare_fig1b_chi", "compare_fig2a_eta1_N1", "compare_fig2b_M1"):
+        assert (tmp_path / f"{stem}.png").stat().st_size > 1000

@@ -110,7 +110,8 @@ def usf(*, alpha, shear_rate, particles, length=1.0, initial_temperature=1.0, mo
     if cells is None:
         cells = max(1, particles // 500) if collisions == "hard_spheres" else 1
     scene = Scene(particles=particles, impurities=(particles,) * n_imp, boundary="lees_edwards",
-                  cells=cells, collisions=collisions, model=model, drag=drag, sample_every=sample_every, precision=precision)
+                  cells=cells, collisions=collisions, model=model, drag=drag, sample_every=sample_every,
+                  precision=precision)
     params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=length, shear_rate=shear_rate,
                          initial_temperature=initial_temperature, alpha12=alpha12,
                          mass_ratio=None if mass_ratio is None else np.atleast_1d(mass_ratio),

@@ -5,6 +5,7 @@ An operator is a frozen (hashable) object with
 * ``name``; ``event_columns = (normals, exponentials, uniforms)``: the random numbers one
   *collision event* consumes (a row of the per-step event table, see :mod:`jaxcouette.dsmc.step`);
 * ``init_aux(key, n, dtype)``: its per-particle state (``SpeciesState.aux``) at the start;
+* ``max_rows(scene)``: the largest event table the run loop may grow to;
 * ``event_rate(scene, params, species)``: a host-side estimate of the events per particle and
   step (sizes the event tables; the run loop grows them when used, and an overflow is redone
   exactly, so the estimate affects speed only);
@@ -120,6 +121,10 @@ class BGKDrag:
 
     def init_aux(self, key, n, dtype):
         return jax.random.exponential(key, (n,), dtype)
+
+    def max_rows(self, scene):
+        """Largest useful event table: one relaxation per particle and step."""
+        return max(scene.species_particles)
 
     def nu_coefficient(self, scene, params):
         """ν2/(n2 T2^{1/2}) = 1: simulation units are built on the model's own ν2 (c = 1)."""
@@ -326,6 +331,11 @@ class HardSpheres:
 
     def init_aux(self, key, n, dtype):
         return jnp.zeros((n,), dtype)
+
+    def max_rows(self, scene):
+        """Largest event table: 64 candidate rows per particle of the largest species (candidates
+        per cell grow as N_c²: dense cells near cold walls need more rounds than particles/cell)."""
+        return 64 * max(scene.species_particles)
 
     def nu_coefficient(self, scene, params):
         """Preset ν2/(n2 T2^{1/2}) = (1 + α) K σ2² (m2 = 1, σ2² = π⁻¹ HS_CROSS_SECTION)."""

@@ -46,7 +46,8 @@ from .collisions import OPERATORS
 from .params import check_params, make_params
 from .run import CompileCounter
 from .scene import Scene
-from .step import as_key, draw_tables, grow_budgets, init_state, step_with_tables, table_budgets
+from .step import (as_key, draw_tables, grow_budgets, init_state, step_with_tables, table_budgets,
+                   table_caps)
 
 __all__ = ["HCSResult", "run_hcs", "sonine_a2", "sonine_zeta_star"]
 
@@ -229,7 +230,7 @@ def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_rat
                     st2, a, mx = _hcs_chunk(scene, budgets, st, acc, hp, np.int32(n))
                     used = np.asarray(mx)
                     over = bool(np.any(used.max(axis=0) > np.asarray(budgets)))
-                    new = grow_budgets(budgets, used, scene.species_particles)
+                    new = grow_budgets(budgets, used, scene.species_particles, caps=table_caps(scene))
                     if over and new == tuple(budgets):
                         raise ValueError("dt: a step needs more collision candidates than the largest "
                                          "event table; use a smaller dt")

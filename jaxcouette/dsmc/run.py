@@ -39,7 +39,7 @@ from .._validate import scalar
 from ..metadata import run_metadata
 from .params import Params, check_params
 from .scene import Scene
-from .step import (SpeciesState, State, as_key, draw_tables, grow_budgets, init_state,
+from .step import (SpeciesState, State, as_key, draw_tables, grow_budgets, init_state, table_caps,
                    step_with_tables, table_budgets)
 
 __all__ = ["SimulationResult", "simulate", "resume", "load_result", "load_checkpoint", "member_keys",
@@ -370,12 +370,12 @@ def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_st
                                          np.int32(n_groups), np.int32(group_len), np.bool_(sample))
             used = np.asarray(mx).max(axis=0)  # (S, 2) over members
             over = bool(np.any(used.max(axis=0) > np.asarray(run.budgets)))
-            new = grow_budgets(run.budgets, used, particles)
+            new = grow_budgets(run.budgets, used, particles, caps=table_caps(scene))
             if over:
                 if new == tuple(run.budgets):
                     raise ValueError(
                         f"dt: the collision events of one step need more event-table rows than the "
-                        f"largest table ({max(particles)} rows; used {used.max(axis=0).tolist()}); "
+                        f"largest table ({table_caps(scene)[0]} rows; used {used.max(axis=0).tolist()}); "
                         f"use a smaller dt or more particles per cell")
                 if progress:
                     print(f"[dsmc] event table overflow at step {run.position}: redoing the chunk "
@@ -594,7 +594,8 @@ def throughput(scene: Scene, params: Params, *, steps: int = 200, key=0, devices
         budgets = table_budgets(scene, params)
         for _ in range(4):  # until the tables stop growing (the timed call must not compile)
             st, acc, mx = call(st, acc, budgets, max(every, warmup // every * every))
-            new = grow_budgets(budgets, np.asarray(mx).max(axis=0), scene.species_particles)
+            new = grow_budgets(budgets, np.asarray(mx).max(axis=0), scene.species_particles,
+                               caps=table_caps(scene))
             if new == budgets:
                 break
             budgets = new

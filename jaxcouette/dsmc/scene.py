@@ -11,8 +11,8 @@ program, so two runs with the same scene share one compilation whatever their ph
 * ``collisions``: the collision operator (:mod:`jaxcouette.dsmc.collisions`: ``"bgk"``, the
   BGK relaxation + drag of the kinetic model, or ``"hard_spheres"``, inelastic hard spheres),
   ``model`` (collision-frequency preset: for ``"bgk"`` it fixes z(α) and the impurity laws β(χ),
-  z1(χ); for ``"hard_spheres"`` only the reduction of the results, ν2 = that preset's law), and ``drag`` (whether the inelastic drag terms are
-  compiled in at all: an elastic scene has none);
+  z1(χ); for ``"hard_spheres"`` only the reduction of the results, ν2 = that preset's law), and
+  ``drag`` (whether the inelastic drag terms are compiled in at all: an elastic scene has none);
 * the numerics that fix array shapes or program structure: ``cells``, ``sample`` (moment columns
   accumulated), ``sample_every``, and ``precision`` (``"float64"``, or ``"float32"`` particle arrays
   with float64 cell sums and accumulators; per run, JAX's global configuration is never touched).

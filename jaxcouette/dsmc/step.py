@@ -36,7 +36,7 @@ import numpy as np
 from .collisions import CellMoments, SpeciesView, event_draws
 
 __all__ = ["SpeciesState", "State", "StepOutput", "init_state", "table_budgets", "grow_budgets",
-           "draw_tables", "step_with_tables", "single_step", "as_key"]
+           "table_caps", "draw_tables", "step_with_tables", "single_step", "as_key"]
 
 WALL_COLUMNS = (2, 1, 0)  # wall re-emission: v_x, v_z normals, |v_y| from an exponential
 
@@ -212,16 +212,28 @@ def table_budgets(scene, params) -> Tuple[int, int]:
             flux = 2 * N / np.asarray(params.length) * np.sqrt(T / (2 * math.pi * m)) * np.asarray(params.dt)
             wall = max(wall, float(np.max(flux)))
     N = max(scene.species_particles)
-    return tuple(min(N, _ladder(1.5 * x + 6 * math.sqrt(x + 1) + 64)) if x else 1 for x in (coll, wall))
+    caps = table_caps(scene)
+    return tuple(min(cap, _ladder(1.5 * x + 6 * math.sqrt(x + 1) + 64)) if x else 1
+                 for x, cap in zip((coll, wall), caps))
 
 
-def grow_budgets(budgets, used, particles):
+def grow_budgets(budgets, used, particles, *, caps=None):
     """Budgets grown where the largest use (over species, ``used`` (S, 2)) came within 10 % of the
-    size (or overflowed)."""
+    size (or overflowed). ``caps``: the largest (collision, wall) tables (default: the most
+    particles of a species for both; a hard-sphere scene allows more collision rows, see
+    :func:`table_caps`)."""
     N = max(particles)
+    caps = (N, N) if caps is None else tuple(caps)
     u = np.max(np.asarray(used), axis=0)
-    return tuple(min(N, _ladder(1.5 * ui + 64)) if ui > 0.9 * b and b < N else b
-                 for b, ui in zip(budgets, u))
+    return tuple(min(cap, _ladder(1.5 * ui + 64)) if ui > 0.9 * b and b < cap else b
+                 for b, ui, cap in zip(budgets, u, caps))
+
+
+def table_caps(scene):
+    """Largest event tables (collision, wall) of ``scene``: the operator's ``max_rows(scene)`` (BGK:
+    one event per particle at most) and the most particles of a species (wall hits)."""
+    N = max(scene.species_particles)
+    return (int(scene.operator.max_rows(scene)), N)
 
 
 # ------------------------------------------------------------------------------- random tables
@@ -347,12 +359,12 @@ def step_with_tables(scene, params, state: State, tables, sample: bool):
 def single_step(scene, params, state: State, *, sample: bool = False, budgets=None) -> StepOutput:
     """One DSMC step of a single run from ``state`` (draws the event tables of ``state.step``).
 
-    ``budgets`` (collision rows, wall rows) default to whole-population tables (every particle may
-    have an event: never overflows). ``params`` must be single-run (no ensemble axis). Composes with ``jit``/``vmap``
+    ``budgets`` (collision rows, wall rows) default to the largest tables (:func:`table_caps`: every
+    particle may have an event; hard spheres: 64 candidates per particle). ``params`` must be single-run (no ensemble axis). Composes with ``jit``/``vmap``
     (``scene``, ``sample`` and ``budgets`` static)."""
     if budgets is None:
-        N = max(scene.species_particles)
-        budgets = (N, 1 if scene.lees_edwards else N)
+        cap, N = table_caps(scene)
+        budgets = (cap, 1 if scene.lees_edwards else N)
     p = type(params)(*(jnp.asarray(v, jnp.float64) for v in params))
     tables = draw_tables(scene, budgets, state.key, state.step)
     return StepOutput(*step_with_tables(scene, p, state, tables, sample))
