@@ -25,8 +25,8 @@ Species 0 is the gas; species 1.. are tracer impurities (never acting on the gas
   collisions that change only the tracer). Pairs are drawn from the particles *sorted by cell*, in
   *rounds*: round r processes the r-th candidate of every cell at once (cells are disjoint, so the
   candidates of one round never share a particle; within a cell the candidates are sequential, as
-  in Bird's scheme). The number of rounds (candidates per cell) is bounded by the event-table size
-  (rows = rounds × cells); a step that needs more overflows and the run loop redoes the chunk with a
+  in Bird's scheme). The candidates of a step use Σ_c M_c rows of the event table (candidate k of
+  cell c: row O_c + k); a step that needs more overflows and the run loop redoes the chunk with a
   larger table, bit-identical to an unbounded one (the same exact fallback as the BGK tables).
 """
 from __future__ import annotations
@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["CellMoments", "SpeciesView", "Collided", "BGKDrag", "HardSpheres", "OPERATORS",
-           "HS_CROSS_SECTION", "HS_MIN_PARTICLES_PER_CELL", "event_draws", "hs_rounds"]
+           "HS_CROSS_SECTION", "HS_MIN_PARTICLES_PER_CELL", "event_draws"]
 
 #: Gas–gas cross-section π σ² in simulation units (m2 = 1, mean gas density 1): the hard-sphere mean
 #: free path λ = 1/(√2 π n σ²) is then √2 at n = 1, the same as the BGK gas's (2T/m)^{1/2}/ν2
@@ -241,12 +241,6 @@ def _nu0_over_nu(scene, params):
     return 16.0 * math.sqrt(math.pi) / (5.0 * K * (1.0 + np.asarray(params.alpha, dtype=float)))
 
 
-def hs_rounds(rows, cells):
-    """Candidate rounds a hard-sphere event table of ``rows`` rows allows on ``cells`` collision
-    cells (row r·cells + c holds the random numbers of the r-th candidate pair of cell c)."""
-    return rows // cells
-
-
 def _layout(cell, C):
     """Particles sorted by cell: (order (N,), count (C,) int32, start (C,) int32).
 
@@ -321,9 +315,10 @@ class HardSpheres:
     cell size). The tracer collides with the gas velocities at the start of the step.
 
     Collision cells: the scene's cells (walls: the moment cells; Lees–Edwards: ``scene.cells``
-    slabs in y, the moments staying box-global). Candidate r of cell c reads event-table row
-    r·C + c (the first C rows also carry the rounding uniforms), so the random numbers depend
-    only on (key, step, species, row) and the table size (rounds) changes nothing but speed.
+    slabs in y, the moments staying box-global). Candidate k of cell c reads event-table row
+    O_c + k with O_c = Σ_{c'<c} M_{c'} (row c, column 5 is the rounding uniform of cell c), so the
+    random numbers depend only on (key, step, species, row) and the state, and the table size
+    changes nothing but speed.
     """
 
     name: str = "hard_spheres"
@@ -416,26 +411,26 @@ def _ntc_rounds(ca, cb, order_a, count_a, start_a, order_b, count_b, start_b, x,
     gas–gas, both partners updated, pairs of distinct particles).
 
     ``x`` (C,) expected candidates per cell, ``gmax`` (C,) majorants, ``factor`` the momentum
-    factor: Δv_a = −factor (g·σ̂)σ̂ (and +factor (g·σ̂)σ̂ for b when ``same``). Returns the new
-    velocities of a and the rows used (max candidates per cell × C; at least C)."""
+    factor: Δv_a = −factor (g·σ̂)σ̂ (and +factor (g·σ̂)σ̂ for b when ``same``). Candidate k of
+    cell c reads row O_c + k, O_c = Σ_{c' < c} M_{c'} (columns 0–4); row c, column 5 is the rounding
+    uniform of cell c. Returns the new velocities of a and the rows used (Σ_c M_c, at least C)."""
     dtype = ca.dtype
     R = table.shape[0]
-    B = hs_rounds(R, C)
     Na = ca.shape[0]
     first = jnp.take(table, jnp.arange(C), axis=0, mode="clip")
     ok = (count_a >= 2) if same else ((count_a >= 1) & (count_b >= 1))
     M = jnp.where(ok, jnp.floor(x + first[:, 5].astype(jnp.float64)), 0.0).astype(jnp.int32)
-    mmax = jnp.max(M)
-    used = jnp.maximum(mmax, 1) * C
-    n_rounds = jnp.minimum(mmax, B)
+    offset = jnp.cumsum(M) - M
+    used = jnp.maximum(jnp.sum(M), C)
+    n_rounds = jnp.max(M)
     gmax = gmax.astype(dtype)
     fac = jnp.asarray(factor).astype(dtype)
     cnt_a = count_a
     cnt_b = count_b - 1 if same else count_b
 
     def round_(r, c):
-        rows = jax.lax.dynamic_slice_in_dim(table, r * C, C, axis=0)
-        active = r < M
+        rows = jnp.take(table, jnp.clip(offset + r, 0, R - 1), axis=0)
+        active = (r < M) & (offset + r < R)
         ka = _pick(rows[:, 0], cnt_a)
         kb = _pick(rows[:, 1], cnt_b)
         if same:
