@@ -172,7 +172,7 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
         particles: particles per species; steps: steps per run (3/8 transient).
         key: PRNG seed (the same for both operators).
         kinetic_model: also run the kinetic-model DSMC ("gk" preset).
-        points, a_max: theory grid.
+        points, a_max: theory grid (extended to 1.05 × the largest measured a of each reduction).
         figures: write the PNG figures (needs matplotlib).
         progress, devices: as in :func:`jaxcouette.dsmc.simulate`.
 
@@ -212,8 +212,11 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
             mv = dsmc.measure(rv)
             rows += _rows(mv, dsmc.compare_with_theory(mv), operator=op, reduction="viscosity",
                           runs=runs, mass_ratios=mass_ratios)
-    theory = {p: theory_curves(alpha=alpha, model=p, mass_ratios=mass_ratios, points=points, a_max=a_max)
-              for p in ("gk", "viscosity")}
+    theory = {}
+    for p in ("gk", "viscosity"):  # the lines cover every measured a of that reduction
+        a_meas = [r["a"] for r in rows if r["reduction"] == p and np.isfinite(r["a"])]
+        top = max([a_max] + [1.05 * a for a in a_meas])
+        theory[p] = theory_curves(alpha=alpha, model=p, mass_ratios=mass_ratios, points=points, a_max=top)
     paths = []
     with open(out / "comparison.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -314,8 +314,9 @@ class HardSpheres:
     with probability 1 instead of |g|/g_max, the only approximation of the scheme besides Δt and the
     cell size). The tracer collides with the gas velocities at the start of the step.
 
-    Collision cells: the scene's cells (walls: the moment cells; Lees–Edwards: ``scene.cells``
-    slabs in y, the moments staying box-global). Candidate k of cell c reads event-table row
+    Collision cells (:meth:`collision_cells`): the scene's ``cells`` slabs in y (walls: the moment
+    cells; Lees–Edwards: the moments stay box-global), each split into up to 8 sub-slabs of ≳ 50
+    gas particles. Candidate k of cell c reads event-table row
     O_c + k with O_c = Σ_{c'<c} M_{c'} (row c, column 5 is the rounding uniform of cell c), so the
     random numbers depend only on (key, step, species, row) and the state, and the table size
     changes nothing but speed.
@@ -361,12 +362,20 @@ class HardSpheres:
             cands = (N / C) * HS_CROSS_SECTION * ((1 + om) / 2) ** 2 * g * h
         return C * (1.2 * cands + 3.0) / N
 
+    def collision_cells(self, scene):
+        """Collision cells: each of the scene's ``cells`` split into k = min(8, ⌊N/(50·cells)⌋)
+        (at least 1) equal slabs, so that a collision cell holds ≳ 50 gas particles on average.
+        Smaller collision cells only sharpen the spatial resolution of the pairing; they cut the
+        candidate rounds (∝ particles per cell) and so the cost."""
+        k = max(1, min(8, scene.particles // (50 * scene.cells)))
+        return scene.cells * k
+
     def collide(self, scene, params, moments, views, tables):
-        C = scene.cells
+        C = self.collision_cells(scene)
         h = params.dt
         gv = views[0]
         dtype = gv.c.dtype
-        if scene.lees_edwards and C > 1:
+        if C != (1 if scene.lees_edwards else scene.cells):
             L = params.length.astype(gv.y.dtype)
             cells = [jnp.clip(jnp.floor((v.y + L / 2) * (C / L)).astype(jnp.int32), 0, C - 1)
                      for v in views]
