@@ -360,8 +360,9 @@ def single_step(scene, params, state: State, *, sample: bool = False, budgets=No
     """One DSMC step of a single run from ``state`` (draws the event tables of ``state.step``).
 
     ``budgets`` (collision rows, wall rows) default to the largest tables (:func:`table_caps`: every
-    particle may have an event; hard spheres: 64 candidates per particle). ``params`` must be single-run (no ensemble axis). Composes with ``jit``/``vmap``
-    (``scene``, ``sample`` and ``budgets`` static)."""
+    particle may have an event; hard spheres: 64 candidates per particle). ``params`` must be
+    single-run (no ensemble axis). Composes with ``jit``/``vmap`` (``scene``, ``sample`` and
+    ``budgets`` static)."""
     if budgets is None:
         cap, N = table_caps(scene)
         budgets = (cap, 1 if scene.lees_edwards else N)
