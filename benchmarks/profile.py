@@ -4,9 +4,6 @@ Newton iteration counts (the numbers quoted in README_BENCH.md §2).
 Usage: python benchmarks/profile.py [--n 4096]
 """
 import argparse
-import os
-import platform
-import time
 
 import jax
 
@@ -19,18 +16,15 @@ import jaxcouette as jc  # noqa: E402
 from jaxcouette import roots, special  # noqa: E402
 from jaxcouette.critical import critical_core  # noqa: E402
 from jaxcouette.gas import gamma_bracket  # noqa: E402
+from jaxcouette.metadata import machine_line  # noqa: E402
 from jaxcouette.quadrature import get_rule  # noqa: E402
+
+from common import timed  # noqa: E402  (benchmarks/common.py)
 
 
 def per_node(f, x, repeats=5):
-    f = jax.jit(f)
-    jax.block_until_ready(f(x))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(x))
-        best = min(best, time.perf_counter() - t0)
-    return best / x.size * 1e9
+    """Nanoseconds per element of the jitted ``f`` (best of ``repeats``, common.timed)."""
+    return timed(jax.jit(f), x, repeats=repeats).steady / x.size * 1e9
 
 
 def newton_counts(n, rule="default", **kw):
@@ -47,7 +41,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=4096)
     args = ap.parse_args(argv)
-    print(f"# machine: {platform.platform()}, cpus={os.cpu_count()}, jax={jax.__version__}")
+    print(f"# machine: {machine_line()}")
     # psi = (x - 3.5)/10 below: both signs, ~3 % of the nodes in the series range |psi| < 0.01
     x = jnp.asarray(np.random.default_rng(0).uniform(0.1, 7.0, (1024, 128)))
     rows = [
@@ -75,10 +69,7 @@ def main(argv=None):
     a = jnp.asarray(np.random.default_rng(1).uniform(0.63, 2.5, args.n))
     for rule in ("fast", "default", "precise"):
         f = jax.jit(lambda a, rule=rule: jc.solve_gas(a, alpha=0.5, rule=rule, errors="nan").gamma)
-        jax.block_until_ready(f(a))
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(a))
-        print(f"  solve_gas γ only [{rule}]: {(time.perf_counter() - t0) / args.n * 1e6:.1f} µs per point")
+        print(f"  solve_gas γ only [{rule}]: {timed(f, a, repeats=1).steady / args.n * 1e6:.1f} µs per point")
 
 
 if __name__ == "__main__":
