@@ -12,6 +12,7 @@ import os
 import pathlib
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
 
@@ -66,3 +67,16 @@ if os.environ.get("JAXCOUETTE_TEST_PROFILE"):
         for name, c in rows[:30]:
             w(f"  {c['trace'] + c['lower'] + c['compile']:6.1f} s  trace {c['trace']:5.1f}  lower {c['lower']:5.1f}  "
               f"compile {c['compile']:5.1f} ({c['compile_n']:3d})  {name}")
+
+
+# Files that share the compiled solver programs of tests/programs.py run on one xdist worker (the
+# programs are compiled once there, not once per worker); every other file is its own group.
+# (``--dist loadgroup`` in pyproject's addopts; without xdist the markers do nothing.)
+_SHARED_PROGRAMS = {"test_critical.py", "test_fit.py", "test_gas.py", "test_impurity.py", "test_robustness.py",
+                    "test_roots.py", "test_special.py"}  # the last two: to balance the two workers
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("solver-programs" if name in _SHARED_PROGRAMS else name))

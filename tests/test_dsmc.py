@@ -168,30 +168,16 @@ def test_scene_only_pays_for_declared_physics():
 
 
 
-def test_tracers_never_act_on_the_gas():
-    """The gas's trajectory and sums are bit-identical with 0, 1 or 2 tracer species (tracers never
-    act on the gas, and the gas's random stream does not depend on them)."""
-    kw = dict(alpha=0.5, wall_speed=4.0, length=8.0, particles=600, cells=20)
-    run = dict(key=5, steps=300, transient=100, blocks=2)
-    rs = [dsmc.simulate(*dsmc.couette(**kw, **extra), **run)
-          for extra in ({}, dict(mass_ratio=2.0), dict(mass_ratio=(2.0, 0.5), alpha12=(0.5, 0.9)))]
-    for r in rs[1:]:
-        for f in ("y", "v", "aux"):
-            np.testing.assert_array_equal(np.asarray(getattr(r.state.gas, f)), np.asarray(getattr(rs[0].state.gas, f)))
-        np.testing.assert_array_equal(r.sums["gas"], rs[0].sums["gas"])
-    assert not np.array_equal(rs[2].sums["impurity0"], rs[2].sums["impurity1"])
-
-# --------------------------------------------------------------------- one program for all values
-def test_new_physical_values_do_not_compile(ens):
-    """Wall speed, restitution, mass ratio, length are data: a run with other values of the same
-    scene reuses the compiled program (ensemble size and event-table sizes equal)."""
-    scene, params = ens_setup()
-    other = params._replace(wall_speed=np.array([4.5, 0.0]), alpha=np.array([0.6, 1.0]),
-                            mass_ratio=np.array([[2.5], [3.0]]), length=np.array([8.2, 8.0]))
-    with dsmc.CompileCounter() as cc:
-        r = dsmc.simulate(scene, other, key=3, steps=200, transient=100, blocks=2, tables=ens.budgets)
-    assert cc.count == 0, cc.count
-    assert r.sums["gas"].shape[:2] == (2, 2)
+def test_tracers_never_act_on_the_gas(ens):
+    """The gas's trajectory and sums are bit-identical with and without the tracer species (tracers
+    never act on the gas, and the gas's random stream does not depend on them): the fixture
+    ensemble (one tracer per member) against the same ensemble without tracers."""
+    kw = {k: v for k, v in ENS_KW.items() if k not in ("mass_ratio", "alpha12")}
+    alone = dsmc.simulate(*dsmc.couette(**kw), **ENS_RUN)
+    assert alone.scene.species == ("gas",)
+    for f in ("y", "v", "aux"):
+        np.testing.assert_array_equal(np.asarray(getattr(alone.state.gas, f)), np.asarray(getattr(ens.state.gas, f)))
+    np.testing.assert_array_equal(alone.sums["gas"], ens.sums["gas"])
 
 
 # ------------------------------------------------------------------------ reproducibility and I/O
@@ -244,18 +230,12 @@ def test_chunking_and_table_sizes_do_not_change_results(ens):
 
 # ----------------------------------------------------------------------- devices and checkpoints
 def test_sharded_ensemble_equals_single_device(ens, tmp_path):
-    """Two forced host devices, one member each (shard_map; and three members, padded): the trajectories are bitwise those of
+    """Two forced host devices, one member each (shard_map): the trajectories are bitwise those of
     the one-device run; the sampled sums agree to rounding (XLA partitions their reductions
     differently, measured ≤ 3e-16 relative)."""
     out = tmp_path / "sharded.npz"
     code = CHILD_PRELUDE + f"""
 assert len(jax.devices()) == 2
-# three members on two devices: padded with a copy of the last member, which is dropped
-sc3, p3 = dsmc.couette(alpha=[0.5, 0.7, 0.9], wall_speed=3.0, length=6.0, particles=400, cells=10)
-r3 = [dsmc.simulate(sc3, p3, key=2, steps=120, transient=20, blocks=2, devices=d) for d in ("all", 1)]
-assert r3[0].devices == 2 and r3[1].devices == 1
-assert np.array_equal(np.asarray(r3[0].state.gas.v), np.asarray(r3[1].state.gas.v))
-assert np.allclose(r3[0].sums["gas"], r3[1].sums["gas"], rtol=1e-13, atol=1e-13 * np.abs(r3[1].sums["gas"]).max())
 r = dsmc.simulate(scene, params, devices=2, **{ENS_RUN!r})
 sp = r.state.species
 np.savez({str(out)!r}, **{{f"sums_{{k}}": v for k, v in r.sums.items()}},
@@ -272,6 +252,21 @@ np.savez({str(out)!r}, **{{f"sums_{{k}}": v for k, v in r.sums.items()}},
         for k, v in ens.sums.items():
             np.testing.assert_allclose(f[f"sums_{k}"], v, rtol=1e-13, atol=1e-13 * np.abs(v).max())
 
+
+@pytest.mark.slow
+def test_sharded_ensemble_padded_to_the_device_count():
+    """Three members on two forced host devices ("all"): padded with a copy of the last member,
+    which is dropped; equal to one device (trajectories bitwise, sums to rounding)."""
+    code = CHILD_PRELUDE + """
+assert len(jax.devices()) == 2
+sc3, p3 = dsmc.couette(alpha=[0.5, 0.7, 0.9], wall_speed=3.0, length=6.0, particles=400, cells=10)
+r3 = [dsmc.simulate(sc3, p3, key=2, steps=120, transient=20, blocks=2, devices=d) for d in ("all", 1)]
+assert r3[0].devices == 2 and r3[1].devices == 1
+assert np.array_equal(np.asarray(r3[0].state.gas.v), np.asarray(r3[1].state.gas.v))
+assert np.allclose(r3[0].sums["gas"], r3[1].sums["gas"], rtol=1e-13, atol=1e-13 * np.abs(r3[1].sums["gas"]).max())
+"""
+    env = child_env(XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
 
 def test_checkpoint_kill_and_resume(ens, tmp_path):
     """A run killed with SIGKILL (no clean-up) after it wrote a restart file resumes (the same

@@ -124,7 +124,12 @@ def test_same_key_same_bits_and_chunking(hs_run):
         assert np.array_equal(hs_run.sums[name], r2.sums[name])
     r3 = dsmc.simulate(scene, params, **dict(RUN, key=12))
     assert not np.array_equal(hs_run.sums["gas"], r3.sums["gas"])
-    # a smaller first table (overflow, redo) changes no bit
+
+
+@pytest.mark.slow  # each table size is another compiled program
+def test_overflowing_tables_are_redone_exactly(hs_run):
+    """A smaller first table (overflow, redo with grown tables) changes no bit."""
+    scene, params = couette(mass_ratio=2.0)
     r4 = dsmc.simulate(scene, params, tables=(40, 64), **RUN)
     assert np.array_equal(hs_run.state.species[1].v, r4.state.species[1].v)
 

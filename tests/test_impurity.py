@@ -144,6 +144,7 @@ def test_custom_model_against_independent_reference():
 ARGS = (1.0, 0.5, 0.7, 2.0, 1.3)  # a, alpha, alpha12, mu, omega
 
 
+@pytest.mark.slow  # 35 s of compilation; forward mode of every output vs FD stays in the default suite
 def test_check_grads_reverse_mode():
     """Reverse mode by check_grads through both nested roots (γ inside χ), on both branches
     (α = 0.5: a = 0.72 < a_th = 0.765 < 1.6), in all five parameters. Forward mode of every gas and
