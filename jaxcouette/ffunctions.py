@@ -78,27 +78,9 @@ def f_moments(y, z, ms0=(), ms1=(), *, rule="default", imag=False):
     ``y`` and ``z`` must already broadcast; ``ms0``/``ms1`` are tuples of static ints. With
     ``imag=True`` a third output is :func:`pv_imaginary_part` from the same node evaluation.
     """
-    rule = get_rule(rule)
-    x, W = _nodes(rule)
-    x_np = rule.nodes()[0]
-    b = (1.0 + z)[..., None]
-    w = x / b
-    sig = sigma_kernel(w, z[..., None])
-    psi = y[..., None] * sig**2
-    names = (("Am1",) if ms0 else ()) + (("Phi2m1",) if ms1 else ())
-    vals = dict(zip(names, gaussian_averages(psi, names)))
-    out = []
-    for ms, name in ((ms0, "Am1"), (ms1, "Phi2m1")):
-        if not ms:
-            out.append(None)
-            continue
-        xm = np.stack([x_np**m for m in ms])  # (M, N) constant: moments of the nodes
-        integ = jnp.einsum("...n,mn->...m", vals[name] * W, jnp.asarray(xm))
-        scale = b ** (-(jnp.asarray(ms, dtype=float) + 1.0))
-        out.append(integ * scale)
-    if imag:
-        out.append(_imag_from_psi(psi, W, b[..., 0]))
-    return tuple(out)
+    r = node_integrals(y, z, rule, ms0=tuple(ms0), ms1=tuple(ms1), imag=imag)
+    out = (r.get("F0"), r.get("F1"))
+    return out + (r["imag"],) if imag else out
 
 
 def _imag_from_psi(psi, W, b):
@@ -211,7 +193,8 @@ def node_integrals(y, z, rule, ms0=(), ms1=(), imag=False, heat_a=None, own_heat
     w = x / b
     sig = sigma_kernel(w, z[..., None])
     psi = y[..., None] * sig**2
-    names = ("Am1", "Phi2m1") + (("Psi2", "Psi4") if heat_a is not None else ())
+    names = ((("Am1",) if ms0 else ()) + (("Phi2m1",) if ms1 else ())
+             + (("Psi2", "Psi4") if heat_a is not None else ()))
     vals = dict(zip(names, gaussian_averages(psi, names)))
     out = {}
     for key, ms, name in (("F0", ms0, "Am1"), ("F1", ms1, "Phi2m1")):

@@ -43,7 +43,7 @@ import numpy as np
 from .._config import check_float64
 from .._validate import choice, scalar
 from .collisions import OPERATORS
-from .params import check_params, make_params
+from .params import Params, check_params, make_params
 from .run import CompileCounter
 from .scene import Scene
 from .step import (as_key, draw_tables, grow_budgets, init_state, step_with_tables, table_budgets,
@@ -131,20 +131,8 @@ def _hcs_chunk(scene, budgets, state, acc0, params, n):
     return jax.lax.fori_loop(0, n, body, (state, acc0, mx0))
 
 
-class _HCSParams(NamedTuple):
-    """The Params fields + ν0/(n T^{1/2}) (a pytree for the compiled chunk)."""
-
-    alpha: Any
-    dt: Any
-    length: Any
-    wall_speed: Any
-    wall_temperature: Any
-    shear_rate: Any
-    initial_temperature: Any
-    alpha12: Any
-    mass_ratio: Any
-    size_ratio: Any
-    nu0: Any
+#: The Params fields + ν0/(n T^{1/2}) (a pytree for the compiled chunk); derived, not copied.
+_HCSParams = NamedTuple("_HCSParams", [(f, Any) for f in Params._fields] + [("nu0", Any)])
 
 
 def run_hcs(*, alpha, particles, steps, key, collisions="hard_spheres", mass_ratio=None,
