@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import cache
+from .programs import stored_jit
 from ._batching import bucket_size, host
 from ._config import is_concrete
 from .models import resolve_z
@@ -150,7 +151,7 @@ def critical_safe(z, rule):
     return critical_core(jnp.where(ok, z, 0.25), rule)
 
 
-_critical_safe_jit = jax.jit(critical_safe, static_argnums=1)
+_critical_safe_jit = stored_jit(critical_safe, static_argnums=1, name="critical_point")
 
 
 _CRITICAL_MEMO: dict = {}

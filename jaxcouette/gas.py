@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import cache
+from .programs import register_result, stored_jit
 from ._batching import bucketed, chunked
 from ._config import is_concrete
 from ._validate import check_real, choice
@@ -48,9 +49,13 @@ __all__ = [
     "gas_a2",
     "gas_rheology",
     "solve_gas",
+    "gas_block",
+    "gamma_root",
+    "gas_warm",
 ]
 
 
+@register_result
 class GasSolution(NamedTuple):
     """Reduced bulk state of the gas (a pytree; every field has the batch shape of ``a``).
 
@@ -214,21 +219,33 @@ def _gamma_solve_warm(params, rule):
     return jnp.where(exists, g, jnp.nan)
 
 
+def _gamma_the_given_root(params, rule):
+    """The root passed in ``params[4]`` itself (found elsewhere): :func:`gas_block` with
+    ``given=True`` only attaches the implicit derivative and the rheology."""
+    return params[4]
+
+
 def _gamma_residual(g, params, rule):
     a, z = params[:2]
     return a2_of_gamma(g, z, rule) - a**2
 
 
-def gas_block(a, z, gc, a2c, gamma0=None, *, rule):
-    """Elementwise gas solve for given (a, z) and the critical point (γ_c, a_c²) of z (Newton from
-    ``gamma0`` where given and finite: :func:`gas_warm`)."""
+def _valid_gas(a, z):
+    return (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
+
+
+def gamma_root(a, z, gc, a2c, gamma0=None, *, rule, given=False):
+    """γ(a; z) alone (elementwise, unchecked, traceable), with its implicit-function derivative in
+    (a, z): the root of :func:`solve_gas` for given (a, z) and the critical point (γ_c, a_c²) of z.
+    Newton from ``gamma0`` where given and finite (:func:`gas_warm`); with ``given``, ``gamma0`` is
+    the root itself (found elsewhere: no iteration, only the implicit derivative). NaN (value and
+    tangent) for invalid inputs and where there is no solution (a < a_c)."""
     a_in, z_in = a, z
-    valid = (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
-    a = jnp.where(valid, a, jnp.nan)
-    z = jnp.where(valid, z, jnp.nan)
+    valid = _valid_gas(a, z)
     a_safe = jnp.where(valid, a, 1.0)
     z_safe = jnp.where(valid, z, 0.25)
-    solve = functools.partial(_gamma_solve if gamma0 is None else _gamma_solve_warm, rule=rule)
+    how = _gamma_solve if gamma0 is None else (_gamma_the_given_root if given else _gamma_solve_warm)
+    solve = functools.partial(how, rule=rule)
     residual = functools.partial(_gamma_residual, rule=rule)
     # the critical point only bounds the bracket: its derivative enters a_c below, not γ (nor
     # does the start of the Newton iteration)
@@ -237,9 +254,21 @@ def gas_block(a, z, gc, a2c, gamma0=None, *, rule):
     # invalid entries: NaN values *and* NaN derivatives; `poison` is 0 where valid (exact zero
     # value and tangent there) and NaN elsewhere
     poison = jnp.where(valid, 0.0, jnp.nan)
-    gamma = jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
+    return jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
+
+
+def gas_block(a, z, gc, a2c, gamma0=None, *, rule, given=False, heat=None):
+    """Elementwise gas solve for given (a, z) and the critical point (γ_c, a_c²) of z (unchecked,
+    traceable; a :class:`GasSolution`): :func:`gamma_root` (``gamma0``, ``given`` as there) and the
+    rheology. ``heat``: compute the heat flux (default: only in a cold solve, ``gamma0 is None``)."""
+    gamma = gamma_root(a, z, gc, a2c, gamma0, rule=rule, given=given)
+    valid = _valid_gas(a, z)
+    a = jnp.where(valid, a, jnp.nan)
+    z = jnp.where(valid, z, jnp.nan)
+    a_safe = jnp.where(valid, a, 1.0)
+    z_safe = jnp.where(valid, z, 0.25)
     g_safe = jnp.where(jnp.isfinite(gamma), gamma, 0.0)
-    rh = rheology_core(g_safe, a_safe, z_safe, rule, z_nonneg=True, heat=gamma0 is None)
+    rh = rheology_core(g_safe, a_safe, z_safe, rule, z_nonneg=True, heat=(gamma0 is None) if heat is None else heat)
     ok = jnp.isfinite(gamma)
     # trace condition Λ = 1 at the root (|Λ - 1| ~ rounding; 1e-12 leaves room for large a)
     tight = jnp.abs(rh.trace_residual) <= 1e-12 * jnp.maximum(1.0, a_safe**2)
@@ -290,7 +319,7 @@ def gas_warm(a, z, gamma0, rule):
 
 
 # the program of every concrete gas solve (solve_gas, and the gas part of solve_impurity)
-solve_gas_given_critical = jax.jit(gas_with_critical, static_argnums=4)
+solve_gas_given_critical = stored_jit(gas_with_critical, static_argnums=4, name="solve_gas")
 
 
 def solve_gas_traced(a, z, rule):

@@ -36,18 +36,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import cache
+from .programs import stored_jit
 from ._batching import bucketed, chunked, host, lift_to
 from ._config import is_concrete
 from ._validate import check_real, choice
 from .critical import critical_for, critical_safe
 from .ffunctions import f_moments
-from .gas import GasSolution, gas_block as gas_block_warm, gas_with_critical, raise_first_failure, rheology_core, solve_gas_given_critical
-from .models import get_model
+from .gas import (GasSolution, gas_block, gas_with_critical, raise_first_failure, rheology_core,
+                  solve_gas_given_critical)
+from .models import model_laws
 from .quadrature import get_rule
 from .result import Result
 from .roots import implicit_root, newton_bisect
 
-__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual"]
+__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation", "impurity_warm"]
 
 # log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
 _CHI_SPAN = 1e4
@@ -85,14 +87,16 @@ class ImpuritySolution(NamedTuple):
     converged: jax.Array
 
 
-def _mapped(chi, a, gamma, alpha, alpha12, mu, omega, model):
-    beta, z1, tau = model.rates(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
+def _mapped(chi, a, gamma, alpha, alpha12, mu, omega, rho, laws):
+    beta, z1, tau = laws.rates(chi, rho, alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
     return beta, z1, tau, a / beta, z1 / beta, tau * gamma / (mu * beta**2)
 
 
-def _residual_core(chi, params, model, rule):
-    a, gamma, alpha, alpha12, mu, omega = params
-    beta, z1, tau, at, zt, gt = _mapped(chi, a, gamma, alpha, alpha12, mu, omega, model)
+def chi_equation(chi, params, laws, rule):
+    """The χ equation's residual R(χ) = χ/τ − Λ(ã, γ̃, z̃) (docs/theory.md §7.3) at params =
+    (a, γ, α, α12, μ, ω, ρ), elementwise, unchecked (laws: :func:`~jaxcouette.models.model_laws`);
+    −inf where β + z₁ <= 0. The function the χ Newton iteration and its implicit derivative use."""
+    beta, z1, tau, at, zt, gt = _mapped(chi, *params, laws)
     ok = zt > -1.0 + 1e-12
     zt_s = jnp.where(ok, zt, 0.0)
     F0, F1 = f_moments(gt, zt_s, (0,), (0, 2), rule=rule)
@@ -107,14 +111,15 @@ def impurity_residual(chi, *, a, gamma, alpha, alpha12=None, mass_ratio, size_ra
     at a gas state (a, γ) (docs/theory.md §7.3); −inf where β + z₁ <= 0 (inadmissible). ``alpha12``
     defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`."""
     cache.configure()
-    m = get_model(model)
+    laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12
     _check_impurity_inputs(is_concrete(chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio), a=a,
                            alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
     check_real("chi", chi, 0.0, None, lo_open=True)
     check_real("gamma", gamma)
-    args = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float) for v in (chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio)))
-    return _residual_core(args[0], tuple(args[1:]), m, get_rule(rule))
+    args = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=float)
+                                  for v in (chi, a, gamma, alpha, alpha12, mass_ratio, size_ratio, rho)))
+    return chi_equation(args[0], tuple(args[1:]), laws, get_rule(rule))
 
 
 def _check_impurity_inputs(check, **values):
@@ -125,12 +130,12 @@ def _check_impurity_inputs(check, **values):
         check_real(name, v, lo, hi, lo_open=lo_open, values=check)
 
 
-def _chi_bounds(params, model):
+def _chi_bounds(params, laws):
     """log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)], raised above the pole β + z₁ = 0."""
-    a, gamma, alpha, alpha12, mu, omega = params
+    a, gamma, alpha, alpha12, mu, omega, rho = params
 
     def adm(u):
-        beta, z1, _ = model.rates(jnp.exp(u), alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
+        beta, z1, _ = laws.rates(jnp.exp(u), rho, alpha=alpha, alpha12=alpha12, mass_ratio=mu, size_ratio=omega)
         return beta + z1
 
     u_lo0 = jnp.log(_CHI_SPAN**-1 * jnp.minimum(1.0, mu))
@@ -150,20 +155,20 @@ def _first_sign_change(grid, R):
     return take(grid, k), take(grid, k + 1), take(R, k), take(R, k + 1), jnp.any(change, axis=-1)
 
 
-def _chi_solve(params, model, rule):
+def _chi_solve(params, laws, rule):
     """Root of R(χ) in log χ.
 
     1. χ₀ from the F-free equation R₀(χ) = χ/τ − 1/(1+z̃) − (2/3)ã²/(1+z̃)³ (R at γ̃ = 0, exact at
        threshold; a cheap 64-point scan + Newton).
     2. Newton–bisection with ``rule`` on the admissible log-χ interval, started at χ₀.
     """
-    a, gamma, alpha, alpha12, mu, omega = params
-    u_lo, u_hi = _chi_bounds(params, model)
+    a, gamma, alpha, alpha12, mu, omega, rho = params
+    u_lo, u_hi = _chi_bounds(params, laws)
 
     def R0(u):
         chi = jnp.exp(u)
-        lifted = (lift_to(p, u) for p in (a, alpha, alpha12, mu, omega))
-        beta, z1, tau, at, zt, _ = _mapped(chi, next(lifted), 0.0, *lifted, model)
+        lifted = (lift_to(p, u) for p in (a, alpha, alpha12, mu, omega, rho))
+        beta, z1, tau, at, zt, _ = _mapped(chi, next(lifted), 0.0, *lifted, laws)
         b = 1.0 + zt
         return jnp.where(b > 1e-12, chi / tau - 1.0 / b - (2.0 / 3.0) * at**2 / b**3, -1.0)
 
@@ -176,63 +181,98 @@ def _chi_solve(params, model, rule):
     # 2. Newton–bisection with ``rule`` on the whole admissible interval, from χ₀ (R is increasing
     # in log χ: χ/τ grows, Λ falls); no bracket scan: one residual program per iteration. A root
     # at an end of the interval is no root (NO_ADMISSIBLE_CHI).
-    f = lambda u: _residual_core(jnp.exp(u), params, model, rule)  # noqa: E731
+    f = lambda u: chi_equation(jnp.exp(u), params, laws, rule)  # noqa: E731
     u = newton_bisect(f, u_lo, u_hi, u0)
     found = jnp.isfinite(u) & (u - u_lo > 1e-9) & (u_hi - u > 1e-9)
     return jnp.where(found, jnp.exp(u), jnp.nan)
 
 
-def _chi_residual(chi, params, model, rule):
-    return _residual_core(chi, params[:6], model, rule)
+def _chi_residual(chi, params, laws, rule):
+    return chi_equation(chi, params[:7], laws, rule)
 
 
-def _chi_solve_warm(params, model, rule):
-    """Step 2 of :func:`_chi_solve` from a given χ₀ (``params[6]``; the middle of the admissible
+def _chi_solve_warm(params, laws, rule):
+    """Step 2 of :func:`_chi_solve` from a given χ₀ (``params[7]``; the middle of the admissible
     log-χ interval where it is not finite): the same Newton–bisection, so the same root."""
-    p, chi0 = params[:6], params[6]
-    u_lo, u_hi = _chi_bounds(p, model)
-    f = lambda u: _residual_core(jnp.exp(u), p, model, rule)  # noqa: E731
+    p, chi0 = params[:7], params[7]
+    u_lo, u_hi = _chi_bounds(p, laws)
+    f = lambda u: chi_equation(jnp.exp(u), p, laws, rule)  # noqa: E731
     good = jnp.isfinite(chi0) & (chi0 > 0)
     u = newton_bisect(f, u_lo, u_hi, jnp.where(good, jnp.log(jnp.where(good, chi0, 1.0)), 0.5 * (u_lo + u_hi)))
     found = jnp.isfinite(u) & (u - u_lo > 1e-9) & (u_hi - u > 1e-9)
     return jnp.where(found, jnp.exp(u), jnp.nan)
 
 
-def _chi_with_gas(a, alpha, alpha12, mu, omega, gamma, gas_result, model, rule):
-    block = functools.partial(_impurity_block, model=model, rule=rule)
-    return chunked(block, (a, alpha, alpha12, mu, omega, gamma, gas_result))
+def _chi_the_given_root(params, laws, rule):
+    """The root passed in ``params[7]`` itself (a root found elsewhere, e.g. by the fit's primal
+    solves): :func:`impurity_block` with ``given=True`` then only attaches the implicit derivative."""
+    return params[7]
 
 
-# concrete calls: the gas program (shared with solve_gas) and then this one, which takes γ as input
-_solve_chi_core = jax.jit(_chi_with_gas, static_argnums=(7, 8))
+def _chi_with_gas(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, laws, rule):
+    block = functools.partial(impurity_block, laws=laws, rule=rule)
+    return chunked(block, (a, alpha, alpha12, mu, omega, gamma, gas_result, rho))
 
 
-@functools.partial(jax.jit, static_argnums=(8, 9))
-def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, gc, a2c, model, rule):
+# concrete calls: the gas program (shared with solve_gas) and then this one, which takes γ as input;
+# rho is data, so every preset runs in the same program (models.Laws)
+_solve_chi_core = stored_jit(_chi_with_gas, static_argnums=(8, 9), name="solve_chi")
+
+
+@functools.partial(jax.jit, static_argnums=(9, 10))
+def _solve_impurity_core(a, alpha, alpha12, mu, omega, gas_z, gc, a2c, rho, laws, rule):
     gas = gas_with_critical(a, gas_z, gc, a2c, rule)
-    imp = _chi_with_gas(a, alpha, alpha12, mu, omega, gas.gamma, gas.result, model, rule)
+    imp = _chi_with_gas(a, alpha, alpha12, mu, omega, gas.gamma, gas.result, rho, laws, rule)
     return ImpuritySolution(**imp, gas=gas)
 
 
-def _impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, chi0=None, *, model, rule):
-    """Elementwise χ solve and impurity rheology at a given gas state (a, γ) (Newton from
-    ``chi0`` where given: :func:`impurity_warm`)."""
-    valid_params = ((alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
-                    & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12))
-    valid = jnp.isfinite(gamma) & valid_params
+def _valid_impurity(alpha12, mu, omega):
+    return ((alpha12 > 0) & (alpha12 <= 1) & (mu > 0) & (omega > 0)
+            & jnp.isfinite(mu) & jnp.isfinite(omega) & jnp.isfinite(alpha12))
+
+
+def _safe_params(a, alpha, alpha12, mu, omega, gamma, rho):
+    valid = jnp.isfinite(gamma) & _valid_impurity(alpha12, mu, omega)
     safe = lambda v, d: jnp.where(valid, v, d)  # noqa: E731
-    params = (safe(a, 1.0), safe(gamma, 0.05), safe(alpha, 0.5), safe(alpha12, 0.5), safe(mu, 1.0), safe(omega, 1.0))
-    solve = functools.partial(_chi_solve if chi0 is None else _chi_solve_warm, model=model, rule=rule)
-    residual = functools.partial(_chi_residual, model=model, rule=rule)
+    return valid, (safe(a, 1.0), safe(gamma, 0.05), safe(alpha, 0.5), safe(alpha12, 0.5), safe(mu, 1.0),
+                   safe(omega, 1.0), jnp.broadcast_to(rho, jnp.shape(a)))
+
+
+def chi_root(a, alpha, alpha12, mu, omega, gamma, rho, chi0=None, *, laws, rule, given=False):
+    """χ(a) alone (elementwise, unchecked, traceable) at a given gas state (a, γ), with its
+    implicit-function derivative (nested with γ's when γ carries one): the root of
+    :func:`solve_impurity`. Newton from ``chi0`` where given and finite; with ``given``, ``chi0`` is
+    the root itself (no iteration). NaN (value and tangent) where the inputs are invalid or there is
+    no admissible root. ``laws``, ``rho``: :func:`~jaxcouette.models.model_laws`."""
+    valid, params = _safe_params(a, alpha, alpha12, mu, omega, gamma, rho)
+    how = _chi_solve if chi0 is None else (_chi_the_given_root if given else _chi_solve_warm)
+    solve = functools.partial(how, laws=laws, rule=rule)
+    residual = functools.partial(_chi_residual, laws=laws, rule=rule)
     chi = implicit_root(residual, solve, params if chi0 is None else params + (jax.lax.stop_gradient(chi0),))
     ok = valid & jnp.isfinite(chi)
     # not ok: NaN values and NaN tangents (poison is exactly 0 where ok)
     poison = jnp.where(ok, 0.0, jnp.nan) * (gamma + alpha12 + mu + omega)
-    chi = jnp.where(ok, chi, 0.0) + poison
+    return jnp.where(ok, chi, 0.0) + poison
+
+
+def impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, chi0=None, *, laws, rule, given=False,
+                   heat=None):
+    """Elementwise χ solve and impurity rheology at a given gas state (a, γ) (unchecked, traceable;
+    returns the fields of :class:`ImpuritySolution` but ``gas`` as a dict).
+
+    ``chi0``: start of the Newton iteration where finite (:func:`impurity_warm`); with ``given``
+    it is the root itself (no iteration: only the rheology and the implicit derivative, for a
+    caller that found the root already). ``laws``, ``rho``: :func:`~jaxcouette.models.model_laws`.
+    ``heat``: compute the heat flux (default: only in a cold solve, ``chi0 is None``)."""
+    valid_params = _valid_impurity(alpha12, mu, omega)
+    chi = chi_root(a, alpha, alpha12, mu, omega, gamma, rho, chi0, laws=laws, rule=rule, given=given)
+    _, params = _safe_params(a, alpha, alpha12, mu, omega, gamma, rho)
+    ok = jnp.isfinite(chi)
+    poison = jnp.where(ok, 0.0, jnp.nan) * (gamma + alpha12 + mu + omega)
     chi_s = jnp.where(ok, chi, 1.0)
-    beta, z1, tau, at, zt, gt = _mapped(chi_s, *params, model)
+    beta, z1, tau, at, zt, gt = _mapped(chi_s, *params, laws)
     zt_s = jnp.where(zt > -2.0 / 3.0, zt, 0.0)
-    rh = rheology_core(gt, at, zt_s, rule, heat=chi0 is None)
+    rh = rheology_core(gt, at, zt_s, rule, heat=(chi0 is None) if heat is None else heat)
     r = tau / chi_s
     # trace condition Λ = Tr(P1)/(3 p1) (τ/χ) = χ/τ at the root, from the same F evaluation
     res = (rh.Pxx + rh.Pyy + rh.Pzz) / 3.0 - chi_s / tau
@@ -274,16 +314,17 @@ def impurity_warm(a, alpha, alpha12, mu, omega, gamma0, chi0, model, rule):
     :func:`solve_impurity` to root tolerance; the starts get no derivative. Where a start is not
     finite the gas uses its usual start and χ the middle of the interval (still converged, in more
     steps). Without the heat flux (``kappa1``, ``phi1`` and the gas's ``kappa``, ``phi`` are NaN: the
-    fit needs none, and the program is smaller). ``model``, ``rule``: model and rule objects
-    (``get_model``, ``get_rule``).
+    fit needs none, and the program is smaller). ``model``: a model (name or object), ``rule``: a
+    rule object (``get_rule``).
     """
+    laws, rho = model_laws(model)
     alpha = jnp.asarray(alpha, dtype=float)
     ok = (alpha > 0) & (alpha <= 1)
-    gas_z = jnp.where(ok, model.z(jnp.where(ok, alpha, 0.5)), jnp.nan)
+    gas_z = jnp.where(ok, laws.z(jnp.where(ok, alpha, 0.5), rho), jnp.nan)
     gc, a2c, _ = critical_safe(gas_z, rule)
-    gas = chunked(functools.partial(gas_block_warm, rule=rule), (a, gas_z, gc, a2c, gamma0))
-    block = functools.partial(_impurity_block, model=model, rule=rule)
-    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result, chi0))
+    gas = chunked(functools.partial(gas_block, rule=rule), (a, gas_z, gc, a2c, gamma0))
+    block = functools.partial(impurity_block, laws=laws, rule=rule)
+    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result, rho, chi0))
     return ImpuritySolution(**imp, gas=gas)
 
 
@@ -321,7 +362,7 @@ def solve_impurity(
     """
     choice("errors", errors, ("raise", "nan"))
     cache.configure()
-    m = get_model(model)
+    laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12
     concrete = is_concrete(a, alpha, alpha12, mass_ratio, size_ratio)
     check = concrete and errors == "raise"
@@ -329,7 +370,7 @@ def solve_impurity(
     xp = np if concrete else jnp
     alpha_a = xp.asarray(alpha, dtype=float)
     ok = (alpha_a > 0) & (alpha_a <= 1)
-    gas_z = xp.where(ok, xp.asarray(m.z(xp.where(ok, alpha_a, 0.5))), np.nan)
+    gas_z = xp.where(ok, xp.asarray(laws.z(xp.where(ok, alpha_a, 0.5), rho)), np.nan)
     args = (a, alpha, alpha12, mass_ratio, size_ratio, gas_z)
     r = get_rule(rule)
     if concrete:
@@ -347,11 +388,11 @@ def solve_impurity(
         cu = (full(gc)[ai][idx], full(a2c)[ai][idx])
         gas_u = bucketed(solve_gas_given_critical, (pairs[:, 0], pairs[:, 1]) + cu, r)
         gas = jax.tree_util.tree_map(lambda v: jax.device_put(np.asarray(v)[inv].reshape(shape)), gas_u)
-        imp = bucketed(_solve_chi_core, tuple(args[:5]) + (host(gas.gamma), host(gas.result)), m, r)
+        imp = bucketed(_solve_chi_core, tuple(args[:5]) + (host(gas.gamma), host(gas.result), rho), laws, r)
         sol = ImpuritySolution(**imp, gas=gas)
     else:
         gc, a2c, _ = critical_safe(gas_z, r)
-        sol = _solve_impurity_core(*args, gc, a2c, m, r)
+        sol = _solve_impurity_core(*args, gc, a2c, rho, laws, r)
     if check:
         raise_first_failure(sol.result, sol.gas.a, "the impurity", a_c=sol.gas.a_c, mass_ratio=mass_ratio)
     return sol

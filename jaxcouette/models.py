@@ -52,6 +52,9 @@ __all__ = [
     "canonical_model",
     "model_to_dict",
     "model_from_dict",
+    "Laws",
+    "FAMILY",
+    "model_laws",
 ]
 
 
@@ -128,6 +131,63 @@ def _gk_rates(chi, alpha, alpha12, mu, omega):
     z1 = (1.0 - alpha12**2) / (1.0 + alpha) * size * speed * (1.0 + mu / chi) / (1.0 + mu) ** 2
     tau = ((1.0 + mu**2) * chi + 2.0 * mu) / (1.0 + mu) ** 2
     return beta, z1, tau
+
+
+class Laws:
+    """The collision laws as a solver program sees them: a static object plus one number ``rho``
+    passed as *data*. ``z(alpha, rho)`` and ``rates(chi, rho, *, alpha, alpha12, mass_ratio,
+    size_ratio)``. For the preset family (:data:`FAMILY`) rho is the family label, so every
+    :class:`CollisionModel` — ``"gk"``, ``"viscosity"`` or any other rho — runs in the same
+    compiled program (a preset is a number, not a program); a :class:`CustomModel` is its own
+    static laws (one program per model) and ignores rho. Obtain them with :func:`model_laws`."""
+
+    def z(self, alpha, rho):
+        raise NotImplementedError
+
+    def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
+        raise NotImplementedError
+
+
+@dataclasses.dataclass(frozen=True)
+class _FamilyLaws(Laws):
+    """Laws of the preset family (module docstring) with rho traced: the formulas of
+    :class:`CollisionModel`, term for term (at rho = 1 the extra term is exactly 0)."""
+
+    def z(self, alpha, rho):
+        return rho * (1.0 - alpha) / 2.0
+
+    def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
+        beta, z1_gk, tau = _gk_rates(chi, alpha, alpha12, mass_ratio, size_ratio)
+        mu = mass_ratio
+        one_minus_tau_over_chi = 2.0 * mu * (1.0 - 1.0 / chi) / (1.0 + mu) ** 2
+        return ImpurityRates(beta, rho * z1_gk + (rho - 1.0) * beta * one_minus_tau_over_chi, tau)
+
+
+@dataclasses.dataclass(frozen=True)
+class _CustomLaws(Laws):
+    """A :class:`CustomModel`'s own laws (rho unused)."""
+
+    model: "CustomModel"
+
+    def z(self, alpha, rho):
+        return self.model.z(alpha)
+
+    def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
+        return self.model.rates(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
+
+
+#: The laws of every :class:`CollisionModel` (rho as data).
+FAMILY = _FamilyLaws()
+
+
+def model_laws(model):
+    """``(laws, rho)`` of a model for the solver programs: :data:`FAMILY` and the model's rho for a
+    preset or any :class:`CollisionModel`; the model's own static laws and 1.0 for a
+    :class:`CustomModel` (see :class:`Laws`)."""
+    m = get_model(model)
+    if isinstance(m, CollisionModel):
+        return FAMILY, float(m.rho)
+    return _CustomLaws(m), 1.0
 
 
 GK = CollisionModel("gk", 1.0)

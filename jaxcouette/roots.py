@@ -37,7 +37,10 @@ def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300, ftol=0
             of the previous step (convergence is visibly quadratic, so the error left after the
             step is ~``d**2/|x|``: 1e-18 relative for the default); saves the confirming
             iteration of a plain step test. Near a double root (linear convergence) the ratio test
-            fails and the step test decides.
+            fails and the step test decides. A step of at most 1e-12 |x| that is the first one
+            (started at the root, e.g. a warm start) or no smaller than half the previous one
+            (the rounding noise of f) also stops the element: without it a start at the root
+            bounces in the noise of f until ``max_iter``.
         return_iterations: also return the number of iterations each element used.
 
     Works elementwise on arrays (the loop runs until every element has stopped; stopped
@@ -68,7 +71,10 @@ def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300, ftol=0
         x_new = jnp.where(ok, x_newton, 0.5 * (lo + hi))
         tol = rtol * jnp.abs(x) + atol
         quadratic = ok & (jnp.abs(d) <= accept * jnp.abs(x)) & (jnp.abs(d) <= 1e-3 * jnp.abs(step)) & (i > 0)
-        stop = (fx == 0) | (ok & (jnp.abs(fx) <= ftol)) | quadratic
+        # at the rounding floor: a step of at most 1e-12 |x| that is the first one (the start was
+        # the root: a warm start) or did not shrink (rounding noise of f, not convergence)
+        floor = ok & (jnp.abs(d) <= 1e-12 * jnp.abs(x) + atol) & ((i == 0) | (jnp.abs(d) >= 0.5 * jnp.abs(step)))
+        stop = (fx == 0) | (ok & (jnp.abs(fx) <= ftol)) | quadratic | floor
         stop = stop | ~(jnp.abs(step) > tol) | ~(hi - lo > tol)
         x_out = jnp.where(done, x, jnp.where(fx == 0, x, x_new))
         its = jnp.where(done, its, i + 1)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .quadrature import get_rule
 from .special import gaussian_averages, sigma_kernel
@@ -26,24 +27,28 @@ __all__ = ["a2_nodes", "a2_from_nodes", "a2_of_gamma", "threshold_a2", "slope_at
 
 
 def a2_nodes(z, rule):
-    """γ-independent part of :func:`a2_of_gamma` at ``z``: σ(w_i)² and the weights of F₀₀, F₁₀, F₁₂.
+    """γ-independent part of :func:`a2_of_gamma` at ``z``: σ(w_i)² on the nodes and the node weights.
 
-    With x = (1+z)w: F₀₀ = Σ W_i/b (A−1), F₁₀ = Σ W_i/b (Φ₂−1), F₁₂ = Σ W_i x_i²/b³ (Φ₂−1).
+    With x = (1+z)w: F₀₀ = Σ W_i (A−1)/b, F₁₀ = Σ W_i (Φ₂−1)/b, F₁₂ = Σ W_i x_i² (Φ₂−1)/b³.
     Computed once per root search (only ψ = γσ² changes between Newton iterations).
     """
-    x, W = (jnp.asarray(v) for v in get_rule(rule).nodes())
+    x_np, W_np = get_rule(rule).nodes()
+    x = jnp.asarray(x_np)
     b = (1.0 + z)[..., None]
     sig2 = sigma_kernel(x / b, z[..., None]) ** 2
-    return sig2, W / b, W * x**2 / b**3
+    # the node sums as two matrix products with constant weights: the averages are evaluated once
+    # into a buffer that both products read (three separate reductions would each recompute them)
+    return sig2, jnp.asarray(W_np), jnp.asarray(np.stack([W_np, W_np * x_np**2], axis=-1))
 
 
 def a2_from_nodes(gamma, z, nodes):
     """a²(γ; z) from the precomputed :func:`a2_nodes` (elementwise in γ, z)."""
-    sig2, w0, w2 = nodes
+    sig2, w0, w1 = nodes
     Am1, Pm1 = gaussian_averages(gamma[..., None] * sig2, ("Am1", "Phi2m1"))
-    F00 = jnp.sum(w0 * Am1, axis=-1)
-    F10 = jnp.sum(w0 * Pm1, axis=-1)
-    F12 = jnp.sum(w2 * Pm1, axis=-1)
+    b = 1.0 + z
+    F00 = (Am1 @ w0) / b
+    S1 = Pm1 @ w1
+    F10, F12 = S1[..., 0] / b, S1[..., 1] / b**3
     return (3.0 * z / (1.0 + z) - 2.0 * F00 - F10) / (2.0 / (1.0 + z) ** 3 + F12)
 
 

@@ -9,7 +9,7 @@ written by tests/fit_reference.py with jaxcouette/fit.py at commit 302ed92), and
   different point inside the old convergence tolerance (``ftol=1e-10`` on the predicted decrease
   allowed the old fit to stop ~4e-8 in α short of the optimum: with ``ftol=0`` the old path lands
   on the new point): estimates agree to 2e-5 standard errors, interval ends to 1e-6.
-* Compilations (``jax.monitoring``, :class:`jaxcouette.dsmc.CompileCounter`) and program
+* Traces and compilations (``jax.monitoring``, :class:`jaxcouette.programs.ProgramCounter`) and program
   dispatches (calls of the fitting and interval programs) are counted, not timed.
 
 The gas cases share the gas programs of tests/test_fit.py (6 points in the 8-point bucket, one
@@ -24,7 +24,6 @@ import jax
 import numpy as np
 import pytest
 
-from jaxcouette.dsmc import CompileCounter
 from jaxcouette.fit import FitData, api, fit_restitution, fit_restitution_batch
 
 REF = json.loads((pathlib.Path(__file__).with_name("fit_reference.json")).read_text())["cases"]
@@ -48,11 +47,11 @@ def fit(data, kw, batched, **extra):
     return (fit_restitution_batch if batched else fit_restitution)(data, **kw, **extra)
 
 
-def compare(r, ref, est_atol, se_rtol=1e-6):
+def compare(r, ref, est_atol, se_rtol=1e-6, loss_rtol=1e-8):
     for k, v in ref["params"].items():
         np.testing.assert_allclose(r.params[k], v, rtol=0, atol=est_atol(k), err_msg=k)
         np.testing.assert_allclose(r.stderr[k], ref["stderr"][k], rtol=se_rtol, err_msg=k)
-    np.testing.assert_allclose(r.loss, ref["loss"], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(r.loss, ref["loss"], rtol=loss_rtol, atol=1e-9)
     assert np.all(r.converged) and np.all(np.asarray(ref["converged"]))
     assert list(r.notes) == ref["notes"]
     if ref["intervals"] is None:
@@ -76,30 +75,39 @@ def test_same_as_before_on_the_old_path(name):
 def test_same_as_before_by_default(name):
     data, kw, batched, ref = case(name)
     r = fit(data, kw, batched)
-    compare(r, ref, lambda k: 2e-5 * np.min(ref["stderr"][k]), se_rtol=1e-5)
+    # chi2 to 1e-7: on another optimiser path the gamma < 0 reweighting passes (a fixed point
+    # stopped at a 1e-3 change of the model error) end at model errors that differ by ~1e-8, which
+    # moves chi2 by ~1e-8 at the same estimate (gas_negative_branch: 1.1e-8; the estimate to 1e-11)
+    compare(r, ref, lambda k: 2e-5 * np.min(ref["stderr"][k]), se_rtol=1e-5, loss_rtol=1e-7)
     assert np.all(np.asarray(r.iterations) <= np.asarray(ref["iterations"]))  # LM from the start: fewer evaluations
 
 
 def test_one_program_serves_every_choice(monkeypatch):
-    """After the first fit, other parameter choices, fixed values, starts, methods and the
-    reweighting passes compile nothing; a fit is one dispatch of the fitting program per pass and
-    its intervals one dispatch of the interval program."""
+    """After the first fit, other parameter choices, fixed values, starts, methods, the reweighting
+    passes, the intervals and the other collision-frequency preset trace and compile nothing: every
+    dispatch is the one fitting program (a pass is one dispatch, the intervals one per search round)."""
+    from jaxcouette.programs import ProgramCounter
+
     data, kw, _, _ = case("gas_profile_alpha")
     calls = []
     real = api.call
-    monkeypatch.setattr(api, "call", lambda prog, tree, st: calls.append(prog.__name__) or real(prog, tree, st))
-    fit_restitution(data)  # compiles (or loads) the gas programs of the 8-point bucket
+    monkeypatch.setattr(api, "call", lambda prog, *a: calls.append(prog.__name__) or real(prog, *a))
+    fit_restitution(data)  # compiles (or loads) the gas fitting program of the 8-point bucket
     calls.clear()
     neg, kw_neg, _, _ = case("gas_negative_branch")
-    with CompileCounter() as cc:
+    with ProgramCounter() as pc:
         r1 = fit_restitution(data, params=("z",))
         r2 = fit_restitution(data, init={"alpha": 0.6}, errors_in_a="effective", intervals=False)
         r3 = fit_restitution(neg, **kw_neg)  # reweighting passes
         r4 = fit_restitution(FitData(a=data.a, gamma=data.gamma, gamma_err=data.gamma_err), intervals=False)
-    assert cc.count == 0, cc.count
+        r5 = fit_restitution(data, model="viscosity")  # a preset is a number of the program
+    assert (pc.traces, pc.compiles) == (0, 0), pc
     passes = int(next(n for n in r3.notes if "reweighted" in n).split(" in ")[1].split()[0])
-    assert calls == ["fit_batch", "interval_batch", "fit_batch"] + ["fit_batch"] * passes + ["fit_batch"], calls
-    assert all(r.converged for r in (r1, r2, r3, r4))
+    assert set(calls) == {"fit_program"}, calls
+    assert 2 + passes + 1 + 2 <= len(calls) <= 2 * (1 + 12) + passes + 1 + (1 + 12), calls
+    assert all(r.converged for r in (r1, r2, r3, r4, r5))
+    # "viscosity": z = (5/6)(1 - alpha), "gk": z = (1 - alpha)/2; the same z from the same data
+    np.testing.assert_allclose(5 / 6 * (1 - r5.params["alpha"]), r1.params["z"], rtol=1e-6)
 
 
 def test_buckets_waste_at_most_twice():

@@ -10,13 +10,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import cache
 from .._validate import check_real, choice, show
 from ..gas import solve_gas
-from ..models import CollisionModel, get_model
+from ..impurity import solve_impurity
+from ..models import CollisionModel, get_model, model_laws
+from ..quadrature import get_rule
 from .data import PARAMS, as_data, check_data, observation_arrays, pad_points, stack_data
 from .intervals import profile_intervals
 from .likelihood import FD_STEP, SLOTS, FitStatic
-from .solve import fit_batch
+from .solve import fit_program
 
 
 class FitResult(NamedTuple):
@@ -217,8 +220,6 @@ def _evaluate_concrete(theta, st, kind, m, rule, x):
     if kind == "gas":
         s = solve_gas(x, z=z[:, None], rule=rule, errors="nan")
         return np.asarray(s.gamma)[..., None], np.asarray(s.ambiguity), np.asarray(s.result), np.asarray(s.a_c)
-    from ..impurity import solve_impurity
-
     s = solve_impurity(x, alpha=alpha[:, None], alpha12=a12[:, None], mass_ratio=mu[:, None], size_ratio=om[:, None],
                        model=m, rule=rule, errors="nan")
     g = np.stack([np.asarray(s.gas.gamma), np.asarray(s.chi)], axis=-1)
@@ -227,6 +228,11 @@ def _evaluate_concrete(theta, st, kind, m, rule, x):
 
 
 # ----------------------------------------------------------------------------- driver
+#: members evaluated together by the fitting program (chunks whose members have all finished are
+#: skipped); measured on a 2-core CPU (benchmarks/fit_speed.py)
+CHUNK = 1
+
+
 def fit_bucket(n: int) -> int:
     """Padded number of points (and batch size) of the fitting programs: the next power of two, at
     least 8 points (at most 2x the work of the data; a few programs serve every size)."""
@@ -238,15 +244,36 @@ def batch_bucket(b: int) -> int:
     return 1 << (int(b) - 1).bit_length()
 
 
-def call(program, tree, static):
-    """``program(tree, static)`` on the numpy ``tree`` padded along its leading axis to
-    :func:`batch_bucket` (repeating the last entry), results as numpy arrays cut back."""
-    leaves = jax.tree_util.tree_leaves(tree)
-    b = leaves[0].shape[0]
-    bp = batch_bucket(b)
-    pad = lambda v: np.asarray(v) if bp == b else np.concatenate([v, np.repeat(v[-1:], bp - b, 0)])  # noqa: E731
-    out = program(jax.tree_util.tree_map(lambda v: jnp.asarray(pad(np.asarray(v))), tree), static)
-    return {k: np.asarray(v)[:b] for k, v in out.items()}
+def member_bucket(batch: int, nfree: int) -> int:
+    """Members of the fitting program of a call: room for the 2·nfree profile searches of every
+    dataset, so that the fit, its reweighting passes and its intervals are one program (the members
+    a pass does not use are inactive and cost nothing)."""
+    return batch_bucket(batch * 2 * nfree)
+
+
+def call(program, tree, static, members):
+    """``program(tree, static)`` on the numpy ``tree`` padded along its leading axis to ``members``
+    (repeating the last entry, inactive), results as numpy arrays cut back."""
+    b = jax.tree_util.tree_leaves(tree)[0].shape[0]
+    tree = dict(tree, active=np.asarray(tree.get("active", np.ones(b, bool)), bool))
+    pad = lambda v: np.asarray(v) if members == b else np.concatenate([v, np.repeat(v[-1:], members - b, 0)])  # noqa: E731
+    tree = jax.tree_util.tree_map(lambda v: pad(np.asarray(v)), tree)
+    tree["active"][b:] = False
+    with cache.guard():
+        out = program(jax.tree_util.tree_map(jnp.asarray, tree), static)
+        return {k: np.asarray(v)[:b] for k, v in out.items()}
+
+
+def _directions(free, nfree):
+    """(B, P, F) one-hot columns: the f-th fitted slot of each member."""
+    B, P = free.shape
+    dirs = np.zeros((B, P, nfree))
+    for b in range(B):
+        for f, p in enumerate(np.flatnonzero(free[b])):
+            dirs[b, p, f] = 1.0
+    return dirs
+
+
 _ERRORS_IN_A = ("profile", "effective")
 _AMBIGUITY = ("inflate", "ignore")
 
@@ -288,7 +315,9 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
     foot = foot_iterations if (errors_in_a == "profile" and np.any(a_var > 0)) else 0
     opts = dict(maxiter=maxiter, adam_steps=adam_steps, lr=learning_rate, xtol=xtol, ftol=ftol, foot_iters=foot)
     st, theta_start = _settings(params, s0, m, kind, d, init, alpha, alpha12, z, opts)
-    static = FitStatic(kind, m, rule)
+    st["dirs"] = _directions(st["free"], len(params))
+    static = FitStatic(kind, model_laws(m)[0], get_rule(rule), nfree=len(params), chunk=CHUNK)
+    members = member_bucket(B, len(params))
     nb = fit_bucket(n)
     data_arrays = dict(a=pad_points(d["a"], nb), a_var=pad_points(a_var, nb), y=pad_points(y, nb), Cyy=pad_points(Cyy, nb), cay=pad_points(cay, nb),
                        mask=np.concatenate([mask, np.zeros((B, nb - n, mask.shape[-1]))], axis=1))
@@ -314,7 +343,7 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
         return dict(settings, warm0=warm, data=dict(data_arrays, extra_var=pad_points(extra, nb)))
 
     def run(settings, extra, warm):
-        out = call(fit_batch, problem(settings, extra, warm), static)
+        out = call(fit_program, problem(settings, extra, warm), static, members)
         for k in ("e", "pulls", "xi", "g", "amb", "ok"):
             out[k] = out[k][:, :n]
         return out
@@ -364,7 +393,8 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
     ivals = None
     if intervals:
         delta = statistics.NormalDist().inv_cdf(0.5 * (1.0 + level)) ** 2
-        ivals, inotes = profile_intervals(call, problem(st, extra, out["roots"]), static, out, names, col, s2 * delta, B)
+        ivals, inotes = profile_intervals(lambda rows: call(fit_program, rows, static, members),
+                                          problem(st, extra, out["roots"]), out, names, col, s2 * delta, B)
         notes += inotes
     from jax.scipy.special import gammaincc
 
