@@ -16,9 +16,16 @@ The input deck declares the physics, the values are data:
   keywords of :func:`couette` / :func:`usf` plus the run settings);
 * :class:`System` (:mod:`jaxcouette.system`): the physical system (α, model, tracers) as one value;
   ``system=`` in place of the separate keywords, ``Measurement.system`` back;
-* :func:`run_hcs`: the homogeneous cooling state (ζ*, a2, χ with error bars);
-  :func:`sonine_zeta_star`, :func:`sonine_a2` (first-Sonine hard-sphere values);
+* :func:`run_hcs`: the homogeneous cooling state (ζ*, a2, χ with error bars) on the same driver
+  (:func:`homogeneous_cooling` -> :func:`simulate` -> :func:`measure_hcs`: ensembles, devices,
+  restart files, histograms); :func:`sonine_zeta_star`, :func:`sonine_a2` (first-Sonine values);
 * :func:`single_step` (one step, for inspection), :func:`throughput`, :class:`CompileCounter`.
+
+Modules: ``scene``, ``params`` (what is simulated), ``step``, ``collisions`` (one time step),
+``run`` (the time loop), ``checkpoint`` (restart files), ``devices`` (ensemble over devices and
+processes), ``results`` (:class:`SimulationResult` and its file), ``measure``, ``errors``,
+``histograms`` (reductions), ``hcs``, ``diagnostics`` (:func:`throughput`), ``compiles``
+(:class:`CompileCounter`).
 
 One compiled program per (scene, ensemble size, event-table sizes, devices): wall speeds, lengths,
 time steps, restitution and mass ratios change nothing but data.
@@ -31,6 +38,11 @@ everywhere (``measure(simulate(*couette(**kw), ...))`` is ``run_couette(**kw, ..
 * mass m2 = 1, k_B = 1, mean gas density n̄ = 1; temperatures (``wall_temperature``,
   ``initial_temperature``) in the unit T_u in which ν2 = n2 T2^{1/2} (c = 1); velocities
   (``wall_speed``) in (k_B T_u/m2)^{1/2};
+* walls (Couette): ``wall_speed=U`` puts the wall at y = −L/2 ("lower") at −U/2 and the one at
+  y = +L/2 ("upper") at +U/2, ``wall_temperature=T`` both at T; ``wall_velocity_lower/upper`` and
+  ``wall_temperature_lower/upper`` set one wall each (x-velocities and temperatures in the units
+  above; giving both velocities makes ``wall_speed`` optional, and a ``wall_speed`` given as well
+  must equal upper − lower);
 * time (``dt``, 1/``shear_rate``) in **collision times** 1/ν2(n̄, T_u);
 * length (``length``) in (k_B T_u/m2)^{1/2}/ν2(n̄, T_u) = λ/√2, where λ = (2T/m2)^{1/2}/ν2 is the
   gas **mean free path** at the mean density (any T; ``MEAN_FREE_PATH`` = √2): a channel of n
@@ -50,25 +62,28 @@ from .._validate import scalar
 from ..models import CollisionModel, get_model
 from ..system import System, Tracer
 from .collisions import HS_CROSS_SECTION, OPERATORS, BGKDrag, HardSpheres
+from .checkpoint import Checkpoint, load_checkpoint
+from .compiles import CompileCounter
+from .diagnostics import Throughput, throughput
 from .errors import ShortRunWarning
-from .hcs import HCSResult, run_hcs, sonine_a2, sonine_zeta_star
+from .hcs import HCSResult, homogeneous_cooling, measure_hcs, run_hcs, sonine_a2, sonine_zeta_star
 from .measure import (GAS_FIELDS, IMPURITY_FIELDS, Jackknife, Measurement, RunInfo, TheoryComparison,
                       cell_moments, compare_with_theory, fit_data, jackknife, measure, profiles)
-from .params import Params, make_params, physics_keywords
-from .run import (CompileCounter, SimulationResult, Throughput, load_checkpoint, load_result,
-                  member_keys, resume, simulate, throughput)
+from .params import Params, make_params, physics_keywords, wall_keywords
+from .results import SimulationResult, load_result
+from .run import member_keys, resume, simulate
 from .scene import MEAN_FREE_PATH, SAMPLE_CHOICES, Scene
 from .step import SpeciesState, State, StepOutput, init_state, single_step
 
 __all__ = [
     "MEAN_FREE_PATH", "SAMPLE_CHOICES", "Scene", "Params", "make_params", "couette", "usf",
     "OPERATORS", "BGKDrag", "SpeciesState", "State", "StepOutput", "init_state", "single_step",
-    "SimulationResult", "simulate", "resume", "load_result", "load_checkpoint", "member_keys",
+    "SimulationResult", "simulate", "resume", "load_result", "load_checkpoint", "Checkpoint", "member_keys",
     "Throughput", "throughput", "CompileCounter", "Measurement", "RunInfo", "Jackknife",
     "GAS_FIELDS", "IMPURITY_FIELDS", "measure", "profiles", "cell_moments", "jackknife",
     "TheoryComparison", "compare_with_theory", "run_couette", "run_usf",
-    "HardSpheres", "HS_CROSS_SECTION", "HCSResult", "run_hcs", "sonine_a2", "sonine_zeta_star",
-    "System", "Tracer", "fit_data", "ShortRunWarning",
+    "HardSpheres", "HS_CROSS_SECTION", "HCSResult", "run_hcs", "homogeneous_cooling", "measure_hcs",
+    "sonine_a2", "sonine_zeta_star", "System", "Tracer", "fit_data", "ShortRunWarning", "wall_keywords",
 ]
 
 
@@ -90,15 +105,23 @@ def _needs_drag(model, alpha, alpha12, n_imp):
     return not (isinstance(m, CollisionModel) and m.rho == 1.0 and np.all(a12 == 1.0))
 
 
-def couette(*, alpha=None, wall_speed, length, particles, wall_temperature=1.0, mass_ratio=None,
+def couette(*, alpha=None, wall_speed=None, length, particles, wall_temperature=1.0, mass_ratio=None,
             size_ratio=1.0, alpha12=None, impurity_particles=None, model="gk", cells=100, dt=0.01,
             sample=SAMPLE_CHOICES, sample_every=5, precision="float64", drag=None,
-            collisions="bgk", system=None, velocity_histograms=None):
+            collisions="bgk", system=None, velocity_histograms=None, wall_temperature_lower=None,
+            wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None):
     """Couette flow: ``(Scene, Params)``; every value in simulation units (see the module
     docstring: ``length`` = L, ``dt`` in collision times; run B2 is ``length=8, wall_speed=20``).
 
-    ``alpha``, ``wall_speed``, ``length``, ``wall_temperature``, ``dt`` may be 1-d sequences: an
-    ensemble (one member per entry). ``mass_ratio`` is one number per impurity species (a number:
+    Walls at y = -L/2 ("lower") and +L/2 ("upper"), diffuse: ``wall_speed=U`` moves them at -U/2
+    and +U/2, ``wall_temperature=T`` (default 1) sets both temperatures; ``wall_velocity_lower``,
+    ``wall_velocity_upper``, ``wall_temperature_lower``, ``wall_temperature_upper`` override one
+    wall each (giving both velocities makes ``wall_speed`` optional; a ``wall_speed`` given as
+    well must equal upper - lower, else ValueError naming both; temperatures > 0; see
+    :func:`~.params.wall_keywords`).
+
+    ``alpha``, ``wall_speed``, ``length``, ``wall_temperature``, the per-wall values and ``dt``
+    may be 1-d sequences: an ensemble (one member per entry). ``mass_ratio`` is one number per impurity species (a number:
     one species with scalar impurity results; a sequence: several tracers sharing the gas, one
     result each; an (E, species) array: per member); ``size_ratio``/``alpha12`` broadcast to it
     (``alpha12=None``: α12 = α). ``system``: a :class:`~jaxcouette.system.System` in place of
@@ -118,10 +141,12 @@ def couette(*, alpha=None, wall_speed, length, particles, wall_temperature=1.0, 
                   collisions=collisions, model=model, drag=drag, sample=tuple(sample), sample_every=sample_every,
                   precision=precision, scalar_tracer=n_imp == 1 and np.ndim(mass_ratio) == 0,
                   velocity_histograms=velocity_histograms)
-    params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=length, wall_speed=wall_speed,
-                         wall_temperature=wall_temperature, alpha12=alpha12,
+    walls = wall_keywords(wall_speed=wall_speed, wall_temperature=wall_temperature,
+                          wall_temperature_lower=wall_temperature_lower, wall_temperature_upper=wall_temperature_upper,
+                          wall_velocity_lower=wall_velocity_lower, wall_velocity_upper=wall_velocity_upper)
+    params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=length, alpha12=alpha12,
                          mass_ratio=None if mass_ratio is None else np.atleast_1d(mass_ratio),
-                         size_ratio=size_ratio)
+                         size_ratio=size_ratio, **walls)
     return scene, params
 
 
@@ -166,14 +191,16 @@ def usf(*, alpha=None, shear_rate=None, particles, length=1.0, initial_temperatu
     return scene, params
 
 
-def run_couette(*, alpha=None, wall_speed, length=8.0, particles=40_000, steps=40_000, key=0,
+def run_couette(*, alpha=None, wall_speed=None, length=8.0, particles=40_000, steps=40_000, key=0,
                 transient=None, blocks=None, bulk_fraction=0.5, progress=None, devices=None,
-                checkpoint=None, checkpoint_every=300.0, return_result=False, **couette_kwargs):
+                checkpoint=None, checkpoint_every_steps=None, checkpoint_every_seconds=None,
+                return_result=False, checkpoint_every=None, **couette_kwargs):
     r"""Couette DSMC run(s) + bulk measurement in one call:
     ``measure(simulate(*couette(**kw), key=, steps=, transient=, blocks=, ...), bulk_fraction=)``.
 
-    Geometry: diffuse plates at y = ±L/2 moving at ±wall_speed/2, both at ``wall_temperature``.
-    Every setting means what it means in :func:`couette` (the same keywords give the same run;
+    Geometry: diffuse plates at y = ±L/2 moving at ±wall_speed/2, both at ``wall_temperature``
+    (or each wall its own: ``wall_velocity_lower/upper``, ``wall_temperature_lower/upper``, as in
+    :func:`couette`). Every setting means what it means in :func:`couette` (the same keywords give the same run;
     simulation units of the module docstring: ``length`` = L in units of λ/√2, λ the mean free
     path, so docs/theory.md's run B2 is ``length=8`` (the default), and a channel of n mean free paths
     is ``length = n * MEAN_FREE_PATH``; ``dt`` in collision times 1/ν2(n = 1, T = 1)).
@@ -195,13 +222,16 @@ def run_couette(*, alpha=None, wall_speed, length=8.0, particles=40_000, steps=4
         checkpoint: restart-file path. Calling ``run_couette`` again with the same arguments and
             path after a kill resumes the run (bit-identical to an uninterrupted one); another
             run's file is refused (see :func:`simulate`).
-        checkpoint_every: how often the restart file is written, at chunk boundaries (every 2000
-            steps at most): a number of **seconds** (default 300; 0: after every chunk), or a
-            string ``"<n> steps"`` (at the first chunk boundary after every n steps).
+        checkpoint_every_steps, checkpoint_every_seconds: how often the restart file is
+            written, at chunk boundaries (every 2000 steps at most): at the first boundary after
+            every n **steps**, and/or after s **seconds** (0: every chunk); with both, whichever
+            comes first; with neither, every 300 s. (The older ``checkpoint_every`` takes only a
+            string naming its unit, ``"500 steps"``; a plain number is refused.)
         return_result: also return the :class:`SimulationResult` (as ``(measurement, result)``).
-        **couette_kwargs: the rest of :func:`couette` (``wall_temperature, mass_ratio, size_ratio,
-            alpha12, impurity_particles, model, cells, dt, sample, sample_every, precision, drag,
-            collisions, system, velocity_histograms``).
+        **couette_kwargs: the rest of :func:`couette` (``wall_temperature, wall_temperature_lower,
+            wall_temperature_upper, wall_velocity_lower, wall_velocity_upper, mass_ratio,
+            size_ratio, alpha12, impurity_particles, model, cells, dt, sample, sample_every,
+            precision, drag, collisions, system, velocity_histograms``).
 
     Returns:
         :class:`Measurement` (ensemble fields when any setting is a sequence).
@@ -216,21 +246,24 @@ def run_couette(*, alpha=None, wall_speed, length=8.0, particles=40_000, steps=4
                             **couette_kwargs)
     res = simulate(scene, params, key=key, steps=steps, transient=transient, blocks=blocks,
                    progress=progress, devices=devices, checkpoint=checkpoint,
+                   checkpoint_every_steps=checkpoint_every_steps, checkpoint_every_seconds=checkpoint_every_seconds,
                    checkpoint_every=checkpoint_every)
     m = measure(res, bulk_fraction=bulk_fraction)
     return (m, res) if return_result else m
 
 
 def run_usf(*, alpha=None, shear_rate=None, particles=20_000, steps=4000, key=0, transient=None,
-            blocks=None, progress=None, devices=None, checkpoint=None, checkpoint_every=300.0,
-            return_result=False, **usf_kwargs):
+            blocks=None, progress=None, devices=None, checkpoint=None, checkpoint_every_steps=None,
+            checkpoint_every_seconds=None, return_result=False, checkpoint_every=None, **usf_kwargs):
     r"""Homogeneous Lees–Edwards uniform shear flow (docs/theory.md §9.6) + measurement:
     ``measure(simulate(*usf(**kw), key=, steps=, transient=, blocks=, ...))``.
 
     Every setting means what it means in :func:`usf` (simulation units). The box starts at
     ``initial_temperature`` (default 1); the temperature then evolves until the reduced shear rate
     a = shear_rate/ν(T) is steady, a -> a_th = [(3/2) z (1+z)²]^{1/2}. ``shear_rate`` defaults to
-    a_th ν(T0) (steady from the start). ``transient`` defaults to steps // 4.
+    a_th ν(T0) (steady from the start). ``transient`` defaults to steps // 4. ``devices``,
+    ``checkpoint``, ``checkpoint_every_steps``, ``checkpoint_every_seconds``: as in
+    :func:`run_couette`.
 
     Returns:
         :class:`Measurement` (γ = 0; no heat flux).
@@ -241,6 +274,7 @@ def run_usf(*, alpha=None, shear_rate=None, particles=20_000, steps=4000, key=0,
     scene, params = usf(alpha=alpha, shear_rate=shear_rate, particles=particles, **usf_kwargs)
     res = simulate(scene, params, key=key, steps=steps, transient=transient, blocks=blocks,
                    progress=progress, devices=devices, checkpoint=checkpoint,
+                   checkpoint_every_steps=checkpoint_every_steps, checkpoint_every_seconds=checkpoint_every_seconds,
                    checkpoint_every=checkpoint_every)
     m = measure(res)
     return (m, res) if return_result else m

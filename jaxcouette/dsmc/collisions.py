@@ -40,6 +40,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .params import reference_temperature
+
 __all__ = ["CellMoments", "SpeciesView", "Collided", "BGKDrag", "HardSpheres", "OPERATORS",
            "HS_CROSS_SECTION", "HS_MIN_PARTICLES_PER_CELL", "event_draws"]
 
@@ -154,12 +156,10 @@ class BGKDrag:
         return _nu0_over_nu(scene, params)
 
     def event_rate(self, scene, params, species):
-        """Relaxation probability per step from ν = T*^{1/2} at unit density, T* = T_w + U_w²/48
-        (walls; the measured mean ν of Couette runs with U_w = 7…40 is 1.0–1.5× below it) or the
-        initial temperature (Lees–Edwards). It only sizes the event tables."""
-        T = params.initial_temperature if scene.lees_edwards else (
-            params.wall_temperature + params.wall_speed ** 2 / 48.0)
-        nu = np.sqrt(np.asarray(T, dtype=float))
+        """Relaxation probability per step from ν = T*^{1/2} at unit density, T* the
+        :func:`~jaxcouette.dsmc.params.reference_temperature` (walls: T_w + U_w²/48; Lees–Edwards:
+        the initial temperature). It only sizes the event tables."""
+        nu = np.sqrt(reference_temperature(scene, params))
         if species > 0:
             j = species - 1
             a, a12 = np.asarray(params.alpha), np.asarray(params.alpha12)[..., j]
@@ -277,8 +277,10 @@ def _preset(scene):
 
 
 def _nu0_over_nu(scene, params):
+    """16√π/(5K(1+α)); numpy for host values, traced inside a program (the HCS step)."""
     K = _preset(scene).K
-    return 16.0 * math.sqrt(math.pi) / (5.0 * K * (1.0 + np.asarray(params.alpha, dtype=float)))
+    alpha = params.alpha if isinstance(params.alpha, jax.Array) else np.asarray(params.alpha, dtype=float)
+    return 16.0 * math.sqrt(math.pi) / (5.0 * K * (1.0 + alpha))
 
 
 def _layout(cell, C):
@@ -388,8 +390,7 @@ class HardSpheres:
         the first ones (a table much too large costs random numbers every step)."""
         C = scene.cells
         N = scene.species_particles[species]
-        T = np.asarray(params.initial_temperature if scene.lees_edwards else
-                       params.wall_temperature + params.wall_speed ** 2 / 48.0, dtype=float)
+        T = reference_temperature(scene, params)
         h = np.asarray(params.dt, dtype=float)
         ng = scene.particles / C
         if species == 0:

@@ -27,6 +27,12 @@ delete-one-block pseudo-values of each estimate, their autocorrelation with an a
 ``*_neff`` effective independent samples; a :class:`~jaxcouette.dsmc.errors.ShortRunWarning` when
 a run is too short to estimate its own error) — the same as :func:`~jaxcouette.dsmc.measure`.
 
+It runs on the one DSMC driver: :func:`homogeneous_cooling` builds the scene (``Scene.hcs``: the
+rescaling and the observables are part of the step, :func:`~jaxcouette.dsmc.step.hcs_rescale`) and
+its params, :func:`~jaxcouette.dsmc.simulate` runs it — so an HCS run has ensembles (sequences of
+α, Δt, ...), devices, restart files and velocity histograms like any other scene — and
+:func:`measure_hcs` reduces the result; :func:`run_hcs` is the three in one call.
+
 Limits: the time step enters as O(Δt) in the energy loss of one step (the default Δt = 0.02 in
 units of 1/(n T0^{1/2}) is about 2 % of a hard-sphere collision time); N particles per box give
 a2 to O(1/N) (the finite-N bias of the HCS, tiny here); ``collisions="bgk"`` runs the kinetic model
@@ -34,26 +40,21 @@ a2 to O(1/N) (the finite-N bias of the HCS, tiny here); ``collisions="bgk"`` run
 """
 from __future__ import annotations
 
-import time
-from functools import partial
 from typing import Any, NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._config import check_float64
 from .._validate import choice, scalar
 from . import errors as _errors
 from .collisions import OPERATORS
+from .histograms import reduce_histograms
 from .measure import jackknife
-from .params import Params, check_params, make_params, physics_keywords
-from .run import CompileCounter
+from .params import make_params, physics_keywords
+from .run import simulate
 from .scene import Scene
-from .step import (as_key, draw_tables, grow_budgets, init_state, step_with_tables, table_budgets,
-                   table_caps)
 
-__all__ = ["HCSResult", "run_hcs", "sonine_a2", "sonine_zeta_star"]
+__all__ = ["HCSResult", "homogeneous_cooling", "measure_hcs", "run_hcs", "sonine_a2", "sonine_zeta_star"]
 
 
 def sonine_a2(alpha, d=3):
@@ -70,16 +71,19 @@ def sonine_zeta_star(alpha):
 
 
 class HCSResult(NamedTuple):
-    """Output of :func:`run_hcs`: reduced cooling rate ζ* = ζ/ν0, the fourth cumulant a2, and
-    (with tracers) χ = T1/T2 — one value per tracer species (a float for a single tracer given as a
-    number; None without tracers) — each with its error (:mod:`~jaxcouette.dsmc.errors`); the block
-    values (``blocks`` rows: ζ*, a2, χ...), the schedule and timings; the effective independent
-    samples behind each error (``zeta_star_neff``, ``a2_neff``, ``chi_neff``)."""
+    """Output of :func:`measure_hcs` / :func:`run_hcs`: reduced cooling rate ζ* = ζ/ν0, the fourth
+    cumulant a2, and (with tracers) χ = T1/T2 — one value per tracer species (a float for a single
+    tracer given as a number; None without tracers) — each with its error
+    (:mod:`~jaxcouette.dsmc.errors`); the block values (``blocks`` rows: ζ*, a2, χ...), the
+    schedule and timings; the effective independent samples behind each error
+    (``zeta_star_neff``, ``a2_neff``, ``chi_neff``); ``velocity_histograms`` (opt-in, as
+    :attr:`~jaxcouette.dsmc.Measurement.velocity_histograms`, over the whole box) and the run's
+    ``params``. An ensemble run has one value per member (leading axis) in every value field."""
 
-    zeta_star: float
-    zeta_star_err: float
-    a2: float
-    a2_err: float
+    zeta_star: Any
+    zeta_star_err: Any
+    a2: Any
+    a2_err: Any
     chi: Any
     chi_err: Any
     block_values: Any
@@ -89,68 +93,99 @@ class HCSResult(NamedTuple):
     wall_time: float
     compile_time: float
     budgets: tuple
-    zeta_star_neff: float = None
-    a2_neff: float = None
+    zeta_star_neff: Any = None
+    a2_neff: Any = None
     chi_neff: Any = None
+    velocity_histograms: Any = None
+    params: Any = None
 
 
-def _energies(scene, params, species):
-    """Gas mean velocity and m Σ|v − u2|² per species (float64)."""
-    u2 = jnp.mean(species[0].v.astype(jnp.float64), axis=0)
-    out = []
-    for s, sp in enumerate(species):
-        m = 1.0 if s == 0 else params.mass_ratio[s - 1]
-        d = sp.v.astype(jnp.float64) - u2
-        out.append(m * jnp.sum(d * d))
-    return u2, out
+def homogeneous_cooling(*, alpha=None, particles, collisions="hard_spheres", mass_ratio=None, size_ratio=1.0,
+                        alpha12=None, impurity_particles=None, dt=0.02, cells=None, model="gk",
+                        precision="float64", system=None, velocity_histograms=None):
+    r"""The HCS box: ``(Scene, Params)`` for :func:`~jaxcouette.dsmc.simulate` (reduce the result
+    with :func:`measure_hcs`). The keywords are those of :func:`run_hcs`; ``alpha``, ``dt`` may
+    be 1-d sequences (ensemble members), ``mass_ratio`` one number per tracer species (or an
+    (E, species) array), ``velocity_histograms`` samples the reduced peculiar velocity over the box."""
+    alpha, model, mass_ratio, size_ratio, alpha12 = physics_keywords(system, alpha, model, mass_ratio, size_ratio,
+                                                                     alpha12)
+    choice("collisions", collisions, tuple(OPERATORS))
+    scalar("particles", particles, 2, integer=True)
+    if cells is None:
+        cells = max(1, particles // 500)
+    scalar("cells", cells, 1, integer=True)
+    n_imp = 0 if mass_ratio is None else (int(np.shape(mass_ratio)[-1]) if np.ndim(mass_ratio) else 1)
+    npart = particles if impurity_particles is None else impurity_particles
+    scene = Scene(particles=particles, impurities=(npart,) * n_imp, boundary="lees_edwards",
+                  cells=cells, collisions=collisions, model=model, drag=True, sample=("density",),
+                  sample_every=1, precision=precision, hcs=True,
+                  scalar_tracer=n_imp == 1 and np.ndim(mass_ratio) == 0, velocity_histograms=velocity_histograms)
+    params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=1.0, shear_rate=0.0,
+                         initial_temperature=1.0, alpha12=alpha12,
+                         mass_ratio=None if mass_ratio is None else np.atleast_1d(mass_ratio),
+                         size_ratio=size_ratio)
+    return scene, params
 
 
-@partial(jax.jit, static_argnums=(0, 1))
-def _hcs_chunk(scene, budgets, state, acc0, params, n):
-    """``n`` rescaled HCS steps; returns (state, acc0 + sums (3 + tracers,), max event counts
-    (S, 2)): sums of ζ*_step, <c²>, <c⁴> (gas) and T_j/T2 of each tracer. The accumulator travels
-    through the program, so the chunking changes no bit of it."""
-    def body(i, carry):
-        st, acc, mx = carry
-        u2, e0 = _energies(scene, params, st.species)
-        tables = jax.lax.optimization_barrier(draw_tables(scene, budgets, st.key, st.step))
-        st, _, cnt = step_with_tables(scene, params, st, tables, False)
-        _, e1 = _energies(scene, params, st.species)
-        N = scene.particles
-        T0 = e0[0] / (3.0 * N)
-        zeta = jnp.log(e0[0] / e1[0]) / (params.dt * params.nu0 * jnp.sqrt(T0))
-        f = jnp.sqrt(e0[0] / e1[0])
-        new = []
-        for sp in st.species:
-            v = sp.v.astype(jnp.float64)
-            new.append(sp._replace(v=(u2 + (v - u2) * f).astype(sp.v.dtype)))
-        st = st._replace(species=tuple(new))
-        v = new[0].v.astype(jnp.float64) - u2
-        c2 = jnp.sum(v * v, axis=1)
-        T2 = jnp.mean(c2) / 3.0
-        row = [zeta, jnp.mean(c2), jnp.mean(c2 * c2)]
-        for s in range(1, len(new)):
-            m = params.mass_ratio[s - 1]
-            d = new[s].v.astype(jnp.float64) - u2
-            row.append(m * jnp.mean(jnp.sum(d * d, axis=1)) / 3.0 / T2)
-        return st, acc + jnp.stack(row), jnp.maximum(mx, cnt)
-
-    mx0 = jnp.zeros((len(scene.species), 2), jnp.int32)
-    return jax.lax.fori_loop(0, n, body, (state, acc0, mx0))
+def _estimates(X):
+    """(ζ*, a2, χ_j...) of block means X (B, 3 + T): mean ζ*, <c²>, <c⁴>, T_j/T2."""
+    m = X.mean(axis=0)
+    return np.concatenate([[m[0], 0.6 * m[2] / m[1] ** 2 - 1.0], m[3:]])
 
 
-#: The Params fields + ν0/(n T^{1/2}) (a pytree for the compiled chunk); derived, not copied.
-_HCSParams = NamedTuple("_HCSParams", [(f, Any) for f in Params._fields] + [("nu0", Any)])
+def measure_hcs(result) -> HCSResult:
+    """ζ*, a2, χ with their errors from the result of an HCS scene (``Scene.hcs``; see the module
+    docstring): the block means of the step observables, the delete-one-block analysis of
+    :func:`~jaxcouette.dsmc.jackknife` per member (a ShortRunWarning names the estimates with
+    fewer than 20 effective samples)."""
+    scene = result.scene
+    if not getattr(scene, "hcs", False) or result.hcs is None:
+        raise ValueError("result: measure_hcs needs the result of a homogeneous-cooling scene (Scene.hcs, "
+                         "dsmc.homogeneous_cooling); use dsmc.measure for Couette and USF runs")
+    n_imp = scene.n_impurities
+    block_len = result.samples_per_block * scene.sample_every
+    lead = result.ensemble_shape
+    R_all = np.asarray(result.hcs, dtype=float).reshape((-1,) + np.shape(result.hcs)[-2:]) / block_len
+    names = ["zeta_star", "a2"] + [f"chi[{j}]" for j in range(n_imp)]
+    full, err, neff, short, bv = [], [], [], [], []
+    for R in R_all:  # (B, 3 + T) per member; equal blocks: the mean of the block means is the run's
+        jk = jackknife(lambda S, nb: {"v": _estimates(S["R"][None] / nb)}, {"R": R})
+        full.append(jk.value["v"])
+        err.append(jk.error["v"])
+        neff.append(jk.neff["v"])
+        short.append(jk.too_short["v"])
+        bv.append(np.stack([_estimates(R[b:b + 1]) for b in range(R.shape[0])]))
+    B = R_all.shape[1]
+    full, err, neff, short, bv = (np.stack(x).reshape(lead + np.shape(x[0])) for x in (full, err, neff, short, bv))
+    _errors.warn_if_too_short({k: short[..., i] for i, k in enumerate(names)},
+                              {k: neff[..., i] for i, k in enumerate(names)}, what=f"HCS run ({B} blocks)")
+    out = lambda x: float(x) if not lead else np.asarray(x)  # noqa: E731
+    chi = chi_err = chi_neff = None
+    if n_imp:
+        chi, chi_err, chi_neff = (np.asarray(x[..., 2:]) for x in (full, err, neff))
+        if scene.scalar_tracer:
+            chi, chi_err, chi_neff = (out(x[..., 0]) for x in (chi, chi_err, chi_neff))
+    hist = None
+    if result.histograms is not None:
+        hist = reduce_histograms(scene, result.histograms, lead)
+    return HCSResult(out(full[..., 0]), out(err[..., 0]), out(full[..., 1]), out(err[..., 1]), chi, chi_err,
+                     bv, int(result.steps), int(result.transient), int(scene.particles), float(result.wall_time),
+                     float(result.compile_time), tuple(result.budgets), out(neff[..., 0]), out(neff[..., 1]),
+                     chi_neff, hist, result.params)
 
 
 def run_hcs(*, alpha=None, particles, steps, key, collisions="hard_spheres", mass_ratio=None,
             size_ratio=1.0, alpha12=None, impurity_particles=None, transient=None, blocks=None,
             dt=0.02, cells=None, model="gk", chunk_steps=2000, precision="float64",
-            tables=None, system=None) -> HCSResult:
-    r"""DSMC of the homogeneous cooling state: ζ* = ζ/ν0, a2 and (with tracers) χ = T1/T2.
+            tables=None, system=None, devices=None, checkpoint=None, checkpoint_every_steps=None,
+            checkpoint_every_seconds=None, velocity_histograms=None, progress=None,
+            return_result=False) -> HCSResult:
+    r"""DSMC of the homogeneous cooling state: ζ* = ζ/ν0, a2 and (with tracers) χ = T1/T2 —
+    ``measure_hcs(simulate(*homogeneous_cooling(**kw), key=, steps=, ...))``.
 
     Args:
-        alpha: gas restitution α in (0, 1].
+        alpha: gas restitution α in (0, 1] (a 1-d sequence: ensemble members, one value each in
+            every result field).
         particles: gas particles (>= 10 per collision cell for hard spheres).
         steps: total steps; ``transient`` (default steps // 5) are discarded.
         key: int seed or jax PRNG key (same key → same bits).
@@ -162,7 +197,7 @@ def run_hcs(*, alpha=None, particles, steps, key, collisions="hard_spheres", mas
         blocks: time blocks of the error analysis (>= 32 for a meaningful autocorrelation; None:
             64, or one per sampled step when there are fewer).
         dt: time step in collision times 1/ν2(n = 1, T0 = 1) (the simulation units of every DSMC
-            entry point, :mod:`jaxcouette.dsmc`).
+            entry point, :mod:`jaxcouette.dsmc`); a sequence: ensemble members.
         cells: collision cells (slabs; default particles // 500, at least 1). Homogeneous: any
             partition is valid; more cells only make the candidate rounds shorter.
         model: preset of the reduction ("gk"/"viscosity"); ζ*, a2, χ do not depend on it for hard
@@ -173,16 +208,23 @@ def run_hcs(*, alpha=None, particles, steps, key, collisions="hard_spheres", mas
             changes no result (``HCSResult.budgets`` of an earlier run reuses its program).
         system: a :class:`~jaxcouette.system.System` in place of ``alpha, model, mass_ratio,
             size_ratio, alpha12``.
+        devices, checkpoint, checkpoint_every_steps, checkpoint_every_seconds, progress: as in
+            :func:`~jaxcouette.dsmc.simulate` (the same call again after a kill resumes from the
+            restart file, bit-identical).
+        velocity_histograms: True (or a dict of settings) samples the histograms of the reduced
+            peculiar velocity over the box (``HCSResult.velocity_histograms``).
+        return_result: also return the :class:`~jaxcouette.dsmc.SimulationResult`.
 
     Returns:
-        :class:`HCSResult`. One compiled program per (particles, tracers, cells, table sizes):
+        :class:`HCSResult` (``(HCSResult, SimulationResult)`` with ``return_result``). One
+        compiled program per (particles, tracers, cells, table sizes, ensemble size, devices):
         α, α12, μ, ω, Δt are data.
     """
     check_float64()
-    alpha, model, mass_ratio, size_ratio, alpha12 = physics_keywords(system, alpha, model, mass_ratio, size_ratio,
-                                                                     alpha12)
-    choice("collisions", collisions, tuple(OPERATORS))
-    scalar("particles", particles, 2, integer=True)
+    scene, params = homogeneous_cooling(alpha=alpha, particles=particles, collisions=collisions,
+                                        mass_ratio=mass_ratio, size_ratio=size_ratio, alpha12=alpha12,
+                                        impurity_particles=impurity_particles, dt=dt, cells=cells, model=model,
+                                        precision=precision, system=system, velocity_histograms=velocity_histograms)
     scalar("steps", steps, 1, integer=True)
     scalar("chunk_steps", chunk_steps, 1, integer=True)
     if transient is None:
@@ -193,80 +235,13 @@ def run_hcs(*, alpha=None, particles, steps, key, collisions="hard_spheres", mas
     scalar("blocks", blocks, 2, integer=True)
     if (steps - transient) // blocks < 1:
         raise ValueError(f"steps: steps - transient = {steps - transient} is less than blocks = {blocks}")
-    if cells is None:
-        cells = max(1, particles // 500)
-    scalar("cells", cells, 1, integer=True)
-    n_imp = 0 if mass_ratio is None else (int(np.size(mass_ratio)))
-    npart = particles if impurity_particles is None else impurity_particles
-    scene = Scene(particles=particles, impurities=(npart,) * n_imp, boundary="lees_edwards",
-                  cells=cells, collisions=collisions, model=model, drag=True, sample=("density",),
-                  sample_every=1, precision=precision)
-    params = make_params(n_impurities=n_imp, alpha=alpha, dt=dt, length=1.0, shear_rate=0.0,
-                         initial_temperature=1.0, alpha12=alpha12,
-                         mass_ratio=None if mass_ratio is None else np.atleast_1d(mass_ratio),
-                         size_ratio=size_ratio)
-    for k in ("alpha", "dt"):
-        if np.ndim(getattr(params, k)):
-            raise ValueError(f"{k} must be a number for run_hcs")
-    params = check_params(scene, params)
-    nu0 = float(scene.operator.nu0_coefficient(scene, params))
-    hp = _HCSParams(*(jnp.asarray(v, jnp.float64) for v in params), jnp.asarray(nu0))
-    if tables is None:
-        budgets = table_budgets(scene, params)
-    else:
-        budgets = tuple(int(scalar("tables", t, 1, integer=True)) for t in tables)
-        if len(budgets) != 2:
+    if tables is not None:
+        tables = tuple(int(scalar("tables", t, 1, integer=True)) for t in tables)
+        if len(tables) != 2:
             raise ValueError(f"tables must be (collision rows, wall rows), got {tables!r}")
-    t0 = time.perf_counter()
-    block_len = (steps - transient) // blocks
-    transient = steps - block_len * blocks
-    rows = []
-    with CompileCounter() as cc:
-        st = init_state(scene, params, as_key(key))
-        pos = 0
-        plan = [(transient, False)] + [(block_len, True)] * blocks
-        for n_tot, keep in plan:
-            acc = jnp.zeros((3 + n_imp,), jnp.float64)
-            done = 0
-            while done < n_tot:
-                n = min(chunk_steps, n_tot - done)
-                while True:
-                    st2, a, mx = _hcs_chunk(scene, budgets, st, acc, hp, np.int32(n))
-                    used = np.asarray(mx)
-                    over = bool(np.any(used.max(axis=0) > np.asarray(budgets)))
-                    new = grow_budgets(budgets, used, scene.species_particles, caps=table_caps(scene))
-                    if over and new == tuple(budgets):
-                        raise ValueError("dt: a step needs more collision candidates than the largest "
-                                         "event table; use a smaller dt")
-                    budgets = new
-                    if not over:
-                        break
-                st, acc = st2, a
-                done += n
-                pos += n
-            if keep:
-                rows.append(np.asarray(acc) / n_tot)
-        jax.block_until_ready(st.species[0].v)
-    wall = time.perf_counter() - t0
-    R = np.asarray(rows)  # (B, 3 + T): mean ζ*, <c²>, <c⁴>, χ_j per block
-
-    def est(X):
-        m = X.mean(axis=0)
-        return np.concatenate([[m[0], 0.6 * m[2] / m[1] ** 2 - 1.0], m[3:]])
-
-    B = R.shape[0]
-    # equal blocks: the mean of the block means is the block sums' estimate (additive over blocks)
-    jk = jackknife(lambda S, nb: {"v": est(S["R"][None] / nb)}, {"R": R})
-    full, err, neff = jk.value["v"], jk.error["v"], jk.neff["v"]
-    names = ["zeta_star", "a2"] + [f"chi[{j}]" for j in range(n_imp)]
-    _errors.warn_if_too_short({k: jk.too_short["v"][i] for i, k in enumerate(names)},
-                              {k: neff[i] for i, k in enumerate(names)}, what=f"HCS run ({B} blocks)")
-    bv = np.stack([est(R[b:b + 1]) for b in range(B)])
-    chi = chi_err = chi_neff = None
-    if n_imp:
-        chi, chi_err, chi_neff = full[2:], err[2:], neff[2:]
-        if np.ndim(mass_ratio) == 0:
-            chi, chi_err, chi_neff = float(chi[0]), float(chi_err[0]), float(chi_neff[0])
-    return HCSResult(float(full[0]), float(err[0]), float(full[1]), float(err[1]), chi, chi_err,
-                     bv, int(steps), int(transient), int(particles), wall, cc.seconds,
-                     tuple(budgets), float(neff[0]), float(neff[1]), chi_neff)
+    res = simulate(scene, params, key=key, steps=steps, transient=transient, blocks=blocks, progress=progress,
+                   chunk_steps=chunk_steps, devices=devices, checkpoint=checkpoint,
+                   checkpoint_every_steps=checkpoint_every_steps, checkpoint_every_seconds=checkpoint_every_seconds,
+                   tables=tables)
+    h = measure_hcs(res)
+    return (h, res) if return_result else h

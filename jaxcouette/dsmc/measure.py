@@ -71,29 +71,45 @@ class RunInfo(NamedTuple):
     updates_per_s: float
 
 
-_VALUES = (tuple(f for k in GAS_FIELDS + IMPURITY_FIELDS for f in (k, k + "_err"))
-           + _COVARIANCES + _GAS_CHECKS + _IMPURITY_CHECKS)
-_DATA = _VALUES + ("replicates", "params")
-#: per field: effective independent samples of its error, and the ensemble (replicate) error
-_ERROR_INFO = (tuple(k + "_neff" for k in GAS_FIELDS + IMPURITY_FIELDS)
-               + tuple(k + "_ens_err" for k in GAS_FIELDS + IMPURITY_FIELDS))
-_VALUES = _VALUES + _ERROR_INFO
-_DATA = _DATA + _ERROR_INFO
+#: the fields of a Measurement, all generated from GAS_FIELDS + IMPURITY_FIELDS and the suffixes:
+#: each measured value with its error, the covariances and checks (in this order, then the pytree's
+#: replicates and params), then per measured value the effective samples and the ensemble error
+_MEASURED = GAS_FIELDS + IMPURITY_FIELDS
+_SUFFIXES_REQUIRED = ("", "_err")
+_SUFFIXES_ERROR_INFO = ("_neff", "_ens_err")
+_VALUE_FIELDS = (tuple(k + s for k in _MEASURED for s in _SUFFIXES_REQUIRED)
+                 + _COVARIANCES + _GAS_CHECKS + _IMPURITY_CHECKS)
+_ERROR_INFO = tuple(k + s for s in _SUFFIXES_ERROR_INFO for k in _MEASURED)
+_VALUES = _VALUE_FIELDS + _ERROR_INFO
+_DATA = _VALUE_FIELDS + ("replicates", "params") + _ERROR_INFO
 #: fields with a trailing species axis (one value per impurity species; none for a scalar tracer)
-_SPECIES_VALUES = (tuple(k + s for k in IMPURITY_FIELDS for s in ("", "_err", "_neff", "_ens_err"))
+_SPECIES_VALUES = (tuple(k + s for k in IMPURITY_FIELDS for s in _SUFFIXES_REQUIRED + _SUFFIXES_ERROR_INFO)
                    + ("cov_a_chi", "cov_gamma_chi") + _IMPURITY_CHECKS)
 
 
-@dataclasses.dataclass(frozen=True)
+def _generated_fields(cls):
+    """A frozen dataclass of ``cls`` (methods only) with the fields generated from the one list:
+    required ``_VALUE_FIELDS + (replicates, params)``, then, defaulting to None, ``scene``, ``run``,
+    ``_ERROR_INFO`` and ``velocity_histograms``."""
+    required = _VALUE_FIELDS + ("replicates", "params")
+    optional = ("scene", "run") + _ERROR_INFO + ("velocity_histograms",)
+    cls.__annotations__ = {name: Any for name in required + optional}
+    for name in optional:
+        setattr(cls, name, None)
+    return dataclasses.dataclass(frozen=True)(cls)
+
+
+@_generated_fields
 class Measurement:
     r"""Bulk values of a DSMC run with their errors (a pytree; one entry per ensemble member).
 
-    Gas fields (ensemble shape): ``a, gamma, eta, N, M, Pyy, kappa, phi``; impurity fields
-    (ensemble shape + ``(n_impurities,)``): ``chi, eta1, N1, M1, Pyy1, kappa1, phi1``; each with
-    ``<name>_err`` (correlation-aware error, :mod:`~jaxcouette.dsmc.errors`), ``<name>_neff``
-    (effective independent samples behind it; < 20 means the run is too short to estimate its
-    own error, and :func:`measure` warns) and ``<name>_ens_err`` (the scatter of the ensemble
-    members with identical parameters: the error of one member, NaN without such replicates).
+    Gas fields (ensemble shape): ``a, gamma, eta, N, M, Pyy, kappa, phi`` (:data:`GAS_FIELDS`);
+    impurity fields (ensemble shape + ``(n_impurities,)``): ``chi, eta1, N1, M1, Pyy1, kappa1,
+    phi1`` (:data:`IMPURITY_FIELDS`); each with ``<name>_err`` (correlation-aware error,
+    :mod:`~jaxcouette.dsmc.errors`), ``<name>_neff`` (effective independent samples behind it;
+    < 20 means the run is too short to estimate its own error, and :func:`measure` warns) and
+    ``<name>_ens_err`` (the scatter of the ensemble members with identical parameters: the error
+    of one member, NaN without such replicates) — the fields are generated from those two lists.
     Covariances from the same analysis (what a fit with errors in a needs):
     ``cov_a_gamma``, ``cov_a_chi``, ``cov_gamma_chi``. Checks (docs/theory.md §9.3.4): ``p_spread``
     (relative spread of p = nT over the bulk cells), ``du_max`` = max|u1 − u2|,
@@ -102,85 +118,11 @@ class Measurement:
     axes), for any other covariance (:meth:`covariance`) or derived quantity (its pseudo-values,
     :func:`~jaxcouette.dsmc.errors.pseudo_values`). ``params``: the run's
     :class:`~.params.Params`; static: ``scene`` and ``run`` (:class:`RunInfo`).
-    Lees–Edwards runs have γ = 0 (error 0) and NaN heat-flux fields.
+    ``velocity_histograms`` (opt-in, :func:`~jaxcouette.dsmc.histograms.reduce_histograms`):
+    ``[species][component]`` = ``(edges, density, density_err)``, ``[species]["xy"]`` =
+    ``(edges_x, edges_y, density, density_err)``; None unless the scene sampled them.
+    Lees–Edwards runs have γ = 0 (error 0) and NaN heat-flux fields. Immutable (frozen).
     """
-
-    a: Any
-    a_err: Any
-    gamma: Any
-    gamma_err: Any
-    eta: Any
-    eta_err: Any
-    N: Any
-    N_err: Any
-    M: Any
-    M_err: Any
-    Pyy: Any
-    Pyy_err: Any
-    kappa: Any
-    kappa_err: Any
-    phi: Any
-    phi_err: Any
-    chi: Any
-    chi_err: Any
-    eta1: Any
-    eta1_err: Any
-    N1: Any
-    N1_err: Any
-    M1: Any
-    M1_err: Any
-    Pyy1: Any
-    Pyy1_err: Any
-    kappa1: Any
-    kappa1_err: Any
-    phi1: Any
-    phi1_err: Any
-    cov_a_gamma: Any
-    cov_a_chi: Any
-    cov_gamma_chi: Any
-    p_spread: Any
-    du_max: Any
-    n_ratio_spread: Any
-    chi_spread: Any
-    replicates: Any
-    params: Any
-    scene: Any = None
-    run: Any = None
-    # error analysis (jaxcouette.dsmc.errors): effective samples and ensemble errors per field
-    a_neff: Any = None
-    gamma_neff: Any = None
-    eta_neff: Any = None
-    N_neff: Any = None
-    M_neff: Any = None
-    Pyy_neff: Any = None
-    kappa_neff: Any = None
-    phi_neff: Any = None
-    chi_neff: Any = None
-    eta1_neff: Any = None
-    N1_neff: Any = None
-    M1_neff: Any = None
-    Pyy1_neff: Any = None
-    kappa1_neff: Any = None
-    phi1_neff: Any = None
-    a_ens_err: Any = None
-    gamma_ens_err: Any = None
-    eta_ens_err: Any = None
-    N_ens_err: Any = None
-    M_ens_err: Any = None
-    Pyy_ens_err: Any = None
-    kappa_ens_err: Any = None
-    phi_ens_err: Any = None
-    chi_ens_err: Any = None
-    eta1_ens_err: Any = None
-    N1_ens_err: Any = None
-    M1_ens_err: Any = None
-    Pyy1_ens_err: Any = None
-    kappa1_ens_err: Any = None
-    phi1_ens_err: Any = None
-    #: opt-in velocity histograms (:func:`~jaxcouette.dsmc.histograms.reduce_histograms`):
-    #: ``[species][component]`` = ``(edges, density, density_err)``, ``[species]["xy"]`` =
-    #: ``(edges_x, edges_y, density, density_err)``; None unless the scene sampled them
-    velocity_histograms: Any = None
 
     @property
     def ensemble_shape(self) -> tuple:
@@ -234,7 +176,8 @@ class Measurement:
 
     def rows(self) -> list:
         """Flat rows (one per member) for CSV/JSON: every field, impurity fields suffixed by the
-        species index when there is more than one impurity species, plus the parameters."""
+        species index when there is more than one impurity species, plus the parameters (with
+        the relative ``wall_speed`` and the mean ``wall_temperature`` beside the per-wall values)."""
         ms = [self.member(i) for i in range(self.ensemble_shape[0])] if self.ensemble_shape else [self]
         out = []
         for m in ms:
@@ -247,7 +190,10 @@ class Measurement:
                 else:
                     for j in range(T):
                         r[k if T == 1 else f"{k}_{j}"] = float(v[j])
-            for k, v in m.params._asdict().items():
+            pd = m.params._asdict()
+            pd = dict(list(pd.items())[:3] + [("wall_speed", m.params.wall_speed),
+                                              ("wall_temperature", m.params.wall_temperature)] + list(pd.items())[3:])
+            for k, v in pd.items():
                 v = np.asarray(v, dtype=float)
                 if v.ndim == 0:
                     r[k] = float(v)

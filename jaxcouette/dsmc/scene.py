@@ -73,6 +73,11 @@ class Scene:
             without histograms), ``True`` (60 bins on [-6, 6], 2-D 40² on [-4, 4]², central 20 %
             of the cells) or a dict of :class:`~jaxcouette.dsmc.histograms.HistogramSettings`
             fields. Stored as ``HistogramSettings`` or None.
+        hcs: the homogeneous cooling state in its scaled form (:mod:`jaxcouette.dsmc.hcs`; a
+            Lees–Edwards box run with shear rate 0): after every step all velocities are
+            rescaled about the gas mean velocity to the gas energy before the step, and the
+            sampling steps accumulate the HCS observables (ζ*, ⟨c²⟩, ⟨c⁴⟩, T_j/T_2). Default
+            False (the program is the one without it).
     """
 
     particles: int
@@ -87,6 +92,7 @@ class Scene:
     precision: str = "float64"
     scalar_tracer: Optional[bool] = dataclasses.field(default=None, compare=False)
     velocity_histograms: Optional[tuple] = None
+    hcs: bool = False
 
     def __post_init__(self):
         from .collisions import OPERATORS
@@ -118,6 +124,11 @@ class Scene:
         from .histograms import histogram_settings
 
         object.__setattr__(self, "velocity_histograms", histogram_settings(self.velocity_histograms))
+        if not isinstance(self.hcs, bool):
+            raise ValueError(f"hcs must be True or False, got {self.hcs!r}")
+        if self.hcs and self.boundary != "lees_edwards":
+            raise ValueError(f"hcs: the homogeneous cooling state is a periodic box, boundary='lees_edwards' "
+                             f"(with shear_rate 0), got boundary={self.boundary!r}")
         if self.collisions == "hard_spheres":
             self._check_hard_spheres()
 
@@ -223,6 +234,8 @@ class Scene:
             del d["velocity_histograms"]
         else:
             d["velocity_histograms"] = dict(self.velocity_histograms._asdict())
+        if not self.hcs:  # off: the dict of a scene of the revisions before the option
+            del d["hcs"]
         return d
 
     @staticmethod

@@ -16,12 +16,17 @@ consecutive steps merged, so the stored positions are those of the collision pha
 Random numbers: the collision and wall events of a step read rows of small per-species *event
 tables*; row r of the table of (species s, event kind e) at step t is a function of
 (key, t, s, e, r) only (partitionable threefry, :func:`draw_tables`), never of the table size or of
-how the run is chunked. The tables are materialised behind an optimisation barrier before the
-step uses them (without it, XLA fused the generator into the per-particle gather and recomputed it
-N times).
+how the run is chunked. The time loop (:mod:`~jaxcouette.dsmc.run`) draws the tables of the next
+step at the end of a step and carries them through its loop: a loop carry is materialised, so XLA
+cannot fuse the generator into the per-particle gather of the rows (which recomputed it N times).
 
-Public pieces: :func:`init_state`, :func:`draw_tables`, :func:`step_with_tables` (what the time
-loop runs), :func:`single_step` (one step from a state, for inspection and tests), :func:`table_budgets`.
+Homogeneous cooling (``Scene.hcs``): after the step, all velocities are rescaled about the gas mean
+velocity back to the gas energy before the step, and the step's HCS observables are formed
+(:func:`hcs_rescale`; the physics is in :mod:`jaxcouette.dsmc.hcs`).
+
+Public pieces: :func:`init_state`, :func:`draw_tables`, :func:`step_with_tables` and
+:func:`advance` (what the time loop runs), :func:`single_step` (one step from a state, for
+inspection and tests), :func:`accumulators` (what a sampling step adds to the block sums), :func:`table_budgets`.
 """
 from __future__ import annotations
 
@@ -34,9 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .collisions import CellMoments, SpeciesView, event_draws
+from .params import reference_temperature
 
 __all__ = ["SpeciesState", "State", "StepOutput", "init_state", "table_budgets", "grow_budgets",
-           "table_caps", "draw_tables", "step_with_tables", "single_step", "as_key"]
+           "table_caps", "draw_tables", "step_with_tables", "advance", "hcs_rescale", "hcs_columns",
+           "accumulators", "single_step", "as_key"]
 
 WALL_COLUMNS = (2, 1, 0)  # wall re-emission: v_x, v_z normals, |v_y| from an exponential
 
@@ -92,10 +99,21 @@ def _mass(params, s):
 
 
 def _flow(scene, params, y):
-    """Imposed/initial flow u_x(y)."""
+    """Imposed/initial flow u_x(y): the shear flow of a Lees–Edwards box, or the linear profile
+    between the two wall velocities (symmetric walls ±U/2: U y/L)."""
     if scene.lees_edwards:
         return params.shear_rate * y
-    return params.wall_speed * y / params.length
+    lo, up = params.wall_velocity_lower, params.wall_velocity_upper
+    return (up - lo) * y / params.length + (lo + up) / 2
+
+
+def _initial_temperature(scene, params, y):
+    """Temperature of the initial Maxwellian: the Lees–Edwards initial temperature, or the linear
+    profile between the two wall temperatures (both at T: T)."""
+    if scene.lees_edwards:
+        return params.initial_temperature
+    lo, up = params.wall_temperature_lower, params.wall_temperature_upper
+    return (lo + up) / 2 + (up - lo) * y / params.length
 
 
 _BLOCKS = (("1",), ("x", "y", "z"), ("xx", "yy", "zz"), ("xy", "xz", "yz"), ("v2",), ("v2x", "v2y", "v2z"))
@@ -209,7 +227,7 @@ def table_budgets(scene, params) -> Tuple[int, int]:
         coll = max(coll, N * float(np.max(scene.operator.event_rate(scene, params, s))))
         if not scene.lees_edwards:
             m = 1.0 if s == 0 else np.asarray(params.mass_ratio)[..., s - 1]
-            T = np.asarray(params.wall_temperature) + np.asarray(params.wall_speed) ** 2 / 48.0
+            T = reference_temperature(scene, params)
             flux = 2 * N / np.asarray(params.length) * np.sqrt(T / (2 * math.pi * m)) * np.asarray(params.dt)
             wall = max(wall, float(np.max(flux)))
     N = max(scene.species_particles)
@@ -273,11 +291,11 @@ def draw_tables(scene, budgets, key, step):
 
 # --------------------------------------------------------------------------------- the state
 def init_state(scene, params, key) -> State:
-    """Initial state of one run (no ensemble axis): uniform density, a Maxwellian at T_w (walls) or
-    at the initial temperature (Lees–Edwards) around the linear flow profile."""
+    """Initial state of one run (no ensemble axis): uniform density, a Maxwellian around the linear
+    flow profile at the linear temperature profile between the walls (symmetric walls: at T_w) or
+    at the initial temperature (Lees–Edwards)."""
     key = as_key(key)
     dtype = scene.dtype
-    T0 = params.initial_temperature if scene.lees_edwards else params.wall_temperature
     L = params.length
     k0 = jax.random.fold_in(key, 2**31 - 1)
     species = []
@@ -285,6 +303,8 @@ def init_state(scene, params, key) -> State:
         ky, kv, kc = jax.random.split(jax.random.fold_in(k0, s), 3)
         m = _mass(params, s)
         y = ((jax.random.uniform(ky, (N,), jnp.float64) - 0.5) * L).astype(dtype)
+        T0 = _initial_temperature(scene, params, y.astype(jnp.float64))
+        T0 = T0 if scene.lees_edwards else T0[:, None]
         v = jax.random.normal(kv, (N, 3), jnp.float64) * jnp.sqrt(T0 / m)
         if scene.lees_edwards:  # exact zero mean peculiar velocity
             v = v - jnp.mean(v, 0)
@@ -310,9 +330,12 @@ def _stream(scene, params, s, sp: SpeciesState, table):
     d, count = event_draws(table, hit)
     yw = jnp.where(top, L / 2, -L / 2)
     t_rem = (yn - yw) / jnp.where(hit, v[:, 1], 1.0)
-    sq = jnp.sqrt(params.wall_temperature / _mass(params, s)).astype(dt)
-    half = (params.wall_speed / 2).astype(dt)
-    vx = jnp.where(top, half, -half) + sq * d[:, 0]
+    m = _mass(params, s)
+    sq_up = jnp.sqrt(params.wall_temperature_upper / m).astype(dt)
+    sq_lo = jnp.sqrt(params.wall_temperature_lower / m).astype(dt)
+    sq = jnp.where(top, sq_up, sq_lo)  # the wall's own thermal speed (T_w/m)^(1/2)
+    u_wall = jnp.where(top, params.wall_velocity_upper.astype(dt), params.wall_velocity_lower.astype(dt))
+    vx = u_wall + sq * d[:, 0]
     vz = sq * d[:, 1]
     vy = jnp.where(top, -1.0, 1.0).astype(dt) * sq * jnp.sqrt(2.0 * d[:, 2])
     vnew = jnp.stack([vx, vy, vz], 1)
@@ -357,6 +380,79 @@ def step_with_tables(scene, params, state: State, tables, sample: bool):
     return new_state, sums, jnp.stack(counts).astype(jnp.int32)
 
 
+# ---------------------------------------------------------------------------- homogeneous cooling
+def hcs_columns(scene) -> Tuple[str, ...]:
+    """Names of the HCS observables of a step of an HCS scene (:func:`hcs_rescale`): ζ*_step,
+    ⟨c²⟩ and ⟨c⁴⟩ of the gas, T_j/T_2 of each tracer species j."""
+    return ("zeta_star", "c2", "c4") + tuple(f"chi{j}" for j in range(scene.n_impurities))
+
+
+def _gas_energy(species):
+    """Gas mean velocity u2 and the gas peculiar energy Σ|v − u2|² (float64, m2 = 1)."""
+    v = species[0].v.astype(jnp.float64)
+    u2 = jnp.mean(v, axis=0)
+    d = v - u2
+    return u2, jnp.sum(d * d)
+
+
+def hcs_rescale(scene, params, before: State, after: State, sample: bool):
+    r"""The scaled homogeneous cooling state (``Scene.hcs``; docs in :mod:`jaxcouette.dsmc.hcs`):
+    all velocities of ``after`` (every species) rescaled about the gas mean velocity u2 of
+    ``before`` by f = (E_before/E_after)^{1/2}, E the gas peculiar energy. Returns (state, row):
+    row (when ``sample``, else None) is (1, k) float64, :func:`hcs_columns` of the step:
+    ζ*_step = ln(E_before/E_after)/(Δt ν0), ν0 = p/η0 at T = E_before/(3N) (n = 1), and of the
+    rescaled gas ⟨c²⟩, ⟨c⁴⟩ (c = v − u2) and T_j/T2 = m_j⟨|v − u2|²⟩_j/⟨c²⟩."""
+    u2, e0 = _gas_energy(before.species)
+    _, e1 = _gas_energy(after.species)
+    f = jnp.sqrt(e0 / e1)
+    new = []
+    for sp in after.species:
+        v = sp.v.astype(jnp.float64)
+        new.append(sp._replace(v=(u2 + (v - u2) * f).astype(sp.v.dtype)))
+    state = after._replace(species=tuple(new))
+    if not sample:
+        return state, None
+    N = scene.particles
+    T0 = e0 / (3.0 * N)
+    nu0 = scene.operator.nu0_coefficient(scene, params)  # ν0/(n T^{1/2})
+    zeta = jnp.log(e0 / e1) / (params.dt * nu0 * jnp.sqrt(T0))
+    v = new[0].v.astype(jnp.float64) - u2
+    c2 = jnp.sum(v * v, axis=1)
+    T2 = jnp.mean(c2) / 3.0
+    row = [zeta, jnp.mean(c2), jnp.mean(c2 * c2)]
+    for s in range(1, len(new)):
+        m = params.mass_ratio[s - 1]
+        d = new[s].v.astype(jnp.float64) - u2
+        row.append(m * jnp.mean(jnp.sum(d * d, axis=1)) / 3.0 / T2)
+    return state, jnp.stack(row)[None, :]
+
+
+def advance(scene, params, state: State, tables, sample: bool):
+    """One step of ``scene`` (what the time loop runs): :func:`step_with_tables`, then for an HCS
+    scene the rescaling of :func:`hcs_rescale`. Returns ``(state, sums, counts)`` as
+    :func:`step_with_tables`; an HCS scene's sums (when ``sample``) end with the (1, k) HCS
+    observables of the step."""
+    new, sums, counts = step_with_tables(scene, params, state, tables, sample)
+    if scene.hcs:
+        new, row = hcs_rescale(scene, params, state, new, sample)
+        if sample:
+            sums = tuple(sums) + (row,)
+    return new, sums, counts
+
+
+def accumulators(scene) -> Tuple[Tuple[str, Tuple[int, int]], ...]:
+    """What a sampling step adds to the block sums, in the loop's order: ``(name, (rows, cols))``
+    per accumulator — the cell sums of every species (``scene.species`` names, (cells, columns)),
+    then (opt-in) the velocity-histogram counts of every species (``hist_<species>``,
+    (1, width)), then for an HCS scene its observables (``hcs``, (1, len(hcs_columns)))."""
+    out = [(name, (scene.ncells, len(scene.sample_columns))) for name in scene.species]
+    if scene.velocity_histograms is not None:
+        out += [(f"hist_{name}", (1, scene.velocity_histograms.width)) for name in scene.species]
+    if scene.hcs:
+        out.append(("hcs", (1, len(hcs_columns(scene)))))
+    return tuple(out)
+
+
 def single_step(scene, params, state: State, *, sample: bool = False, budgets=None) -> StepOutput:
     """One DSMC step of a single run from ``state`` (draws the event tables of ``state.step``).
 
@@ -369,4 +465,4 @@ def single_step(scene, params, state: State, *, sample: bool = False, budgets=No
         budgets = (cap, 1 if scene.lees_edwards else N)
     p = type(params)(*(jnp.asarray(v, jnp.float64) for v in params))
     tables = draw_tables(scene, budgets, state.key, state.step)
-    return StepOutput(*step_with_tables(scene, p, state, tables, sample))
+    return StepOutput(*advance(scene, p, state, tables, sample))
