@@ -7,7 +7,9 @@ Subcommands::
     jaxcouette sweep impurity --alpha 0.5 --mass-ratio 2 --out imp.csv
     jaxcouette fit data.csv [--params alpha|z|alpha,alpha12] [--out estimates.json]  # + estimates_residuals.png
     jaxcouette simulate --alpha 0.5 --wall-speed 20 --length 8 --mass-ratio 2 --out run.json   # run B2
-    jaxcouette simulate ... --checkpoint run.ckpt.npz      # restart file; the same command again resumes it
+    jaxcouette simulate ... --checkpoint run.ckpt.npz --checkpoint-every-steps 2000   # restart file; the same
+                                                           # command again resumes it
+    jaxcouette simulate --alpha 1 --wall-speed 0 --wall-temperature-lower 1 --wall-temperature-upper 2 ...
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
 
@@ -237,11 +239,14 @@ def cmd_fit(args):
 
 
 def _checkpoint_every(text):
-    """--checkpoint-every: a number of seconds, or 'N steps'."""
+    """--checkpoint-every (older form): only 'N steps' or 'X s'; a plain number is refused (it
+    meant seconds) naming the options that say the unit."""
     try:
-        return float(text)
+        x = float(text)
     except ValueError:
         return text  # 'N steps' / 'X s', checked by dsmc.simulate (one error message)
+    raise CLIError(f"--checkpoint-every {text} is ambiguous (a plain number used to mean SECONDS): give "
+                   f"--checkpoint-every-seconds {x:g} or --checkpoint-every-steps {text}")
 
 
 # ------------------------------------------------------------------------------- simulate
@@ -262,13 +267,16 @@ def cmd_simulate(args):
 
     if args.resume:
         print(f"[simulate] resuming {args.resume} ...", flush=True)
-        res = dsmc.resume(args.resume, progress=True)
+        res = dsmc.resume(args.resume, progress=True, checkpoint_every_steps=args.checkpoint_every_steps,
+                          checkpoint_every_seconds=args.checkpoint_every_seconds, checkpoint_every=args.checkpoint_every)
         m = dsmc.measure(res)
         settings = dict(resumed_from=str(args.resume), scene=res.scene.to_dict(),
                         params=res.params.to_dict(), steps=res.steps)
     else:
-        if args.alpha is None or args.wall_speed is None:
-            raise CLIError("simulate needs --alpha and --wall-speed (or --resume CHECKPOINT)")
+        both_walls = args.wall_velocity_lower is not None and args.wall_velocity_upper is not None
+        if args.alpha is None or (args.wall_speed is None and not both_walls):
+            raise CLIError("simulate needs --alpha and --wall-speed (or both --wall-velocity-lower and "
+                           "--wall-velocity-upper; or --resume CHECKPOINT)")
         length = args.length
         if args.l_sim is not None:
             if length is not None:
@@ -277,18 +285,33 @@ def cmd_simulate(args):
         if length is None:
             length = 8.0
         kind = "inelastic hard spheres" if args.collisions == "hard_spheres" else "kinetic model"
-        print(f"[simulate] Couette DSMC ({kind}): alpha = {args.alpha:g}, U_w = {args.wall_speed:g}, "
+        walls = dict(wall_speed=args.wall_speed, wall_temperature=args.wall_temperature,
+                     wall_temperature_lower=args.wall_temperature_lower,
+                     wall_temperature_upper=args.wall_temperature_upper,
+                     wall_velocity_lower=args.wall_velocity_lower, wall_velocity_upper=args.wall_velocity_upper)
+        w = dsmc.wall_keywords(**walls)  # checked before anything runs (ValueError naming the option)
+        uw = float(w["wall_velocity_upper"] - w["wall_velocity_lower"])
+        wall_text = (f"U_w = {uw:g}" if float(w["wall_velocity_lower"]) == -uw / 2 else
+                     f"walls at u_x = {float(w['wall_velocity_lower']):g}, {float(w['wall_velocity_upper']):g}")
+        if float(w["wall_temperature_lower"]) != float(w["wall_temperature_upper"]):
+            wall_text += (f", T_lower = {float(w['wall_temperature_lower']):g}, "
+                          f"T_upper = {float(w['wall_temperature_upper']):g}")
+        elif float(w["wall_temperature_lower"]) != 1.0:
+            wall_text += f", T_w = {float(w['wall_temperature_lower']):g}"
+        print(f"[simulate] Couette DSMC ({kind}): alpha = {args.alpha:g}, {wall_text}, "
               f"length = {length:.4g} ({length / dsmc.MEAN_FREE_PATH:.4g} mean free paths), "
               f"{args.particles} particles, {args.steps} steps, {args.precision}"
               + (f", impurity mu = {args.mass_ratio:g}" if args.mass_ratio is not None else "") + " ...",
               flush=True)
-        m, res = dsmc.run_couette(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+        m, res = dsmc.run_couette(alpha=args.alpha, length=length,
                                   particles=args.particles, steps=args.steps, key=args.key,
                                   mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
                                   alpha12=args.alpha12, model=args.model, precision=args.precision,
-                                  checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
-                                  progress=True, return_result=True, collisions=args.collisions)
-        settings = dict(alpha=args.alpha, wall_speed=args.wall_speed, length=length,
+                                  checkpoint=args.checkpoint, checkpoint_every_steps=args.checkpoint_every_steps,
+                                  checkpoint_every_seconds=args.checkpoint_every_seconds,
+                                  checkpoint_every=args.checkpoint_every,
+                                  progress=True, return_result=True, collisions=args.collisions, **walls)
+        settings = dict(alpha=args.alpha, **walls, length=length,
                         mean_free_paths=length / dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
                         key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
                         alpha12=args.alpha12, model=args.model, precision=args.precision,
@@ -399,7 +422,17 @@ def build_parser():
                                    "the tracer's chi, with error bars.")
     m.add_argument("--alpha", type=float, default=None, help="gas restitution α in (0, 1]")
     m.add_argument("--wall-speed", type=float, default=None,
-                   help="relative wall speed U_w in (k_B T_w/m2)^½ (T_w = 1)")
+                   help="relative wall speed U_w in (k_B T_u/m2)^½ (T_u = 1): lower wall at -U_w/2, upper at +U_w/2")
+    m.add_argument("--wall-temperature", type=float, default=1.0, help="temperature of both walls (default 1)")
+    m.add_argument("--wall-temperature-lower", type=float, default=None,
+                   help="temperature of the wall at y = -L/2 (default --wall-temperature)")
+    m.add_argument("--wall-temperature-upper", type=float, default=None,
+                   help="temperature of the wall at y = +L/2 (default --wall-temperature)")
+    m.add_argument("--wall-velocity-lower", type=float, default=None,
+                   help="x-velocity of the wall at y = -L/2 (default -U_w/2; with --wall-velocity-upper, "
+                        "--wall-speed is optional and must equal upper - lower)")
+    m.add_argument("--wall-velocity-upper", type=float, default=None,
+                   help="x-velocity of the wall at y = +L/2 (default +U_w/2)")
     m.add_argument("--length", type=float, default=None,
                    help="plate separation L in simulation units, λ/√2 (λ the mean free path; default 8 = run B2, "
                         "5.66 mean free paths) — the length of dsmc.couette / dsmc.run_couette")
@@ -416,8 +449,13 @@ def build_parser():
                    help="particle state precision (cell sums stay float64)")
     m.add_argument("--checkpoint", default=None, metavar="NPZ",
                    help="write a restart file during the run; the same command again resumes it")
-    m.add_argument("--checkpoint-every", default=300.0, type=_checkpoint_every, metavar="S|'N steps'",
-                   help="restart-file interval: seconds (default 300) or 'N steps'")
+    m.add_argument("--checkpoint-every-steps", type=_positive_int, default=None, metavar="N",
+                   help="write the restart file every N steps (at the next chunk boundary)")
+    m.add_argument("--checkpoint-every-seconds", type=float, default=None, metavar="S",
+                   help="write the restart file every S seconds of wall time (with --checkpoint-every-steps: "
+                        "whichever comes first; with neither: every 300 s)")
+    m.add_argument("--checkpoint-every", default=None, type=_checkpoint_every, metavar="'N steps'|'S s'",
+                   help="older form of the two above: only with its unit ('2000 steps', '300 s')")
     m.add_argument("--resume", default=None, metavar="NPZ", help="continue a run from its restart file")
     m.add_argument("--collisions", default="bgk", choices=["bgk", "hard_spheres"],
                    help="bgk: the BGK-type kinetic model with drag; hard_spheres: inelastic hard spheres "

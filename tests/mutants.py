@@ -41,8 +41,8 @@ MUTANTS = [
   "            st = st._replace(key=keys)\n", "            st = st._replace(key=keys, step=st.step * 0)\n",
   "tests/test_dsmc.py::test_chunking_and_table_sizes_do_not_change_results"),
  ("walls emit at 1.1 T_w", "jaxcouette/dsmc/step.py",
-  "    sq = jnp.sqrt(params.wall_temperature / _mass(params, s)).astype(dt)",
-  "    sq = jnp.sqrt(1.1 * params.wall_temperature / _mass(params, s)).astype(dt)",
+  "    sq_up = jnp.sqrt(params.wall_temperature_upper / m).astype(dt)",
+  "    sq_up = jnp.sqrt(1.1 * params.wall_temperature_upper / m).astype(dt)",
   "tests/test_dsmc.py::test_walls_emit_a_flux_maxwellian_at_the_wall_temperature"),
  # the fast DSMC physics tier (tests/test_dsmc_physics.py): 2 % errors in collisions, measure, hcs
  ("BGK collision frequency 2 % high", "jaxcouette/dsmc/collisions.py",
@@ -58,9 +58,9 @@ MUTANTS = [
  ("USF chi measured 2 % low", "jaxcouette/dsmc/measure.py",
   '(("chi", f["T"][0] / T),', '(("chi", 0.98 * f["T"][0] / T),',
   "tests/test_dsmc_physics.py::test_usf_gas_and_tracer_at_threshold"),
- ("HCS cooling rate 2 % low", "jaxcouette/dsmc/hcs.py",
-  "        zeta = jnp.log(e0[0] / e1[0]) / (params.dt * params.nu0 * jnp.sqrt(T0))\n",
-  "        zeta = 0.98 * jnp.log(e0[0] / e1[0]) / (params.dt * params.nu0 * jnp.sqrt(T0))\n",
+ ("HCS cooling rate 2 % low", "jaxcouette/dsmc/step.py",
+  "    zeta = jnp.log(e0 / e1) / (params.dt * nu0 * jnp.sqrt(T0))\n",
+  "    zeta = 0.98 * jnp.log(e0 / e1) / (params.dt * nu0 * jnp.sqrt(T0))\n",
   "tests/test_dsmc_physics.py::test_hcs_cooling_rate_against_first_sonine"),
  # the likelihood (jaxcouette/fit/likelihood.py): whitening that drops the correlations of a point
  ("likelihood whitening ignores the off-diagonal covariance", "jaxcouette/fit/likelihood.py",

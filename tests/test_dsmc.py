@@ -279,7 +279,7 @@ def test_checkpoint_kill_and_resume(ens, tmp_path):
     steps = 3000
     run = dict(key=7, steps=steps, transient=500, blocks=5, chunk_steps=250)
     code = CHILD_PRELUDE + f"""
-dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progress=False, **{run!r})
+dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every_seconds=0, progress=False, **{run!r})
 """
     child = subprocess.Popen([sys.executable, "-c", code], env=child_env())
     try:
@@ -305,8 +305,9 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
     # the same call again resumes; another run's call, or a damaged file, is refused and the
     # file is left as it was
     before = ck.read_bytes()
-    with pytest.raises(ValueError, match=r"checkpoint of another run \(params.wall_speed differ"):
-        dsmc.simulate(scene, params._replace(wall_speed=params.wall_speed + 1.0), checkpoint=ck, **run)
+    with pytest.raises(ValueError, match=r"checkpoint of another run \(params.wall_velocity_upper differ"):
+        dsmc.simulate(scene, params._replace(wall_velocity_upper=params.wall_velocity_upper + 1.0), checkpoint=ck,
+                      **run)
     with pytest.raises(ValueError, match=r"checkpoint of another run \(key differ"):
         dsmc.simulate(scene, params, checkpoint=ck, **dict(run, key=8))
     bad = tmp_path / "truncated.ckpt.npz"
@@ -322,28 +323,47 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
 
 
 def test_run_couette_checkpoint_every_steps_resumes(ens, ens_m, tmp_path, monkeypatch):
-    """run_couette(checkpoint=PATH, checkpoint_every="<n> steps"): a run that dies right after
-    its first restart file is finished by the same call again, bit-identical to the fixture run."""
+    """run_couette(checkpoint=PATH, checkpoint_every_steps=n): a run that dies right after its
+    first restart file is finished by the same call again, bit-identical to the fixture run. The
+    older checkpoint_every takes a string with its unit (FutureWarning) and refuses a plain number
+    (it meant seconds) with an error naming both new keywords."""
     ck = tmp_path / "rc.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, run):
         write(path, run)
         raise KeyboardInterrupt("killed after the first restart file")
 
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every_steps=200)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     info = dsmc.load_checkpoint(ck)
     assert 200 <= info.position < ENS_RUN["steps"]
-    m = dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
+    with pytest.warns(FutureWarning, match="checkpoint_every_steps=200"):  # an old script, unit in the string
+        m = dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
     for k in ("a", "gamma", "chi", "cov_a_chi"):
         assert np.array_equal(np.asarray(getattr(m, k)), np.asarray(getattr(ens_m, k))), k
     assert not ck.exists()
-    for bad in ("10 minutes", "0 steps", -1.0, "x steps"):
-        with pytest.raises(ValueError, match="checkpoint_every"):
-            dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every=bad)
+    with pytest.raises(ValueError, match=r"checkpoint_every=500 is ambiguous.*SECONDS.*"
+                                         r"checkpoint_every_seconds=500.*checkpoint_every_steps=500"):
+        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every=500)
+    for kw, name in ((dict(checkpoint_every="10 minutes"), "checkpoint_every"),
+                     (dict(checkpoint_every="0 steps"), "checkpoint_every"),
+                     (dict(checkpoint_every=-1.0), "checkpoint_every"),
+                     (dict(checkpoint_every_steps=0), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_steps=2.5), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_steps="200 steps"), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_seconds=-1.0), "checkpoint_every_seconds"),
+                     (dict(checkpoint_every="200 steps", checkpoint_every_steps=200), "checkpoint_every")):
+        with pytest.raises(ValueError, match=name):
+            dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, **kw)
+    assert not ck.exists()
+    # the interval rule: steps and/or seconds, whichever first; neither: every 300 s
+    iv = dsmc.checkpoint.checkpoint_interval
+    assert iv() == (None, 300.0) and iv(steps=500) == (500, None) and iv(seconds=0) == (None, 0.0)
+    both = iv(steps=500, seconds=60)
+    assert both.due(500, 1.0) and both.due(10, 60.0) and not both.due(499, 59.0)
 
 
 def test_equal_models_are_one_scene_one_program_one_checkpoint(ens, tmp_path, monkeypatch):
@@ -355,17 +375,17 @@ def test_equal_models_are_one_scene_one_program_one_checkpoint(ens, tmp_path, mo
     assert s_gk == s_obj == s_lab and hash(s_gk) == hash(s_obj) == hash(s_lab) and s_obj.model == "gk"
     ck = tmp_path / "gk.ckpt.npz"
     run = dict(ENS_RUN, steps=300, transient=100)
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, r):
         write(path, r)
         raise KeyboardInterrupt
 
     with dsmc.CompileCounter() as cc:
-        monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+        monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
         with pytest.raises(KeyboardInterrupt):
-            dsmc.simulate(s_gk, p, checkpoint=ck, checkpoint_every=0, **run)
-        monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+            dsmc.simulate(s_gk, p, checkpoint=ck, checkpoint_every_seconds=0, **run)
+        monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
         r = dsmc.simulate(s_obj, p, checkpoint=ck, **run)  # the jc.GK call resumes the "gk" file
         straight = dsmc.simulate(s_gk, p, **run)
     assert cc.count == 0, cc.count
@@ -410,16 +430,16 @@ def test_custom_model_run_saves_loads_and_resumes(tmp_path, monkeypatch):
                                  mass_ratio=2.0, model=model)
     run = dict(key=3, steps=400, transient=100, blocks=3, chunk_steps=100)
     ck = tmp_path / "c.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, r):
         write(path, r)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every=0, **run)
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every_seconds=0, **run)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     assert dsmc.load_checkpoint(ck).scene == scene
     r = dsmc.simulate(scene, params, checkpoint=ck, **run)
     assert same_sums(r, dsmc.simulate(scene, params, **run))

@@ -106,6 +106,114 @@ def test_hcs_reproducible_chunking_and_no_recompilation(hcs):
     assert 0 < r4.zeta_star < 0.3
 
 
+# ------------------------------------------------- HCS on the one driver: ensembles, histograms, ...
+HCS_ENS = dict(alpha=[0.6, 0.8], collisions="bgk", particles=500, steps=80, transient=16, blocks=32, key=1,
+               velocity_histograms=True)
+
+
+@pytest.fixture(scope="module")
+def hcs_ensemble():
+    """Two BGK HCS members (α = 0.6, 0.8) in one program, with velocity histograms."""
+    return dsmc.run_hcs(**HCS_ENS, return_result=True)
+
+
+def test_hcs_ensemble_members_are_their_own_hcs(hcs_ensemble):
+    """An ensemble of α values runs as one program (simulate's ensemble axis): each member's ζ* is
+    its own α's exact BGK value (5/12)(1 − α²) e^{−z Δt/4} (see the test above; rel. 1e-4)."""
+    h, res = hcs_ensemble
+    assert res.scene.hcs and res.params.ensemble_shape == (2,) and res.hcs.shape == (2, 32, 3)
+    assert h.zeta_star.shape == h.a2.shape == h.zeta_star_err.shape == (2,) and h.block_values.shape == (2, 32, 2)
+    for i, a in enumerate(HCS_ENS["alpha"]):
+        z = float(jc.zeta_over_nu(a, model="gk"))
+        assert h.zeta_star[i] == pytest.approx(5 / 12 * (1 - a * a) * math.exp(-z * 0.02 / 4), rel=1e-4)
+    # the HCS reduction of a result is measure_hcs; a non-HCS result is refused by name
+    again = dsmc.measure_hcs(res)
+    assert np.array_equal(again.block_values, h.block_values)
+    scene, params = dsmc.homogeneous_cooling(alpha=0.5, particles=500, collisions="bgk")
+    assert scene.hcs and scene.lees_edwards and float(params.shear_rate) == 0.0
+    with pytest.raises(ValueError, match="hcs"):
+        dsmc.Scene(particles=500, hcs=True)  # walls: not a homogeneous box
+    with pytest.raises(ValueError, match="shear_rate"):
+        dsmc.simulate(scene, params._replace(shear_rate=np.asarray(1.0)), key=0, steps=10)
+
+
+def test_hcs_velocity_histograms(hcs_ensemble):
+    """velocity_histograms=True on an HCS run: every sampling step counts every particle, and the
+    reduced velocities c = (v − u)/(T/m)^{1/2} of the box obey Σ|c|² = 3N, so the second moments of
+    the three 1-D densities add up to 3 (1 + w²/12) (bin width w = 0.2: Sheppard's correction, whose
+    statistical scatter is ~0.1 % at this size; the ±6 range cuts off 2e-9): 0.5 % here. A
+    density normalised with another temperature (e.g. the gas temperature of the other end of a step,
+    2 % off here) fails."""
+    h, res = hcs_ensemble
+    counts = res.histograms["gas"]
+    assert counts.shape[:2] == (2, 32) and np.all(counts[..., -1] == 500 * 2)  # N x 2 sampling steps per block
+    g = h.velocity_histograms["gas"]
+    for e in range(2):
+        m2 = 0.0
+        for comp in "xyz":
+            edges, dens, err = (np.asarray(x)[e] for x in g[comp])
+            w = edges[1] - edges[0]
+            c = 0.5 * (edges[1:] + edges[:-1])
+            assert np.sum(dens) * w == pytest.approx(1.0, abs=1e-12) and np.all(err >= 0)
+            m2 += np.sum(dens * c * c) * w
+        assert m2 == pytest.approx(3 * (1 + w * w / 12), rel=5e-3), m2
+
+
+def test_hcs_checkpoint_kill_and_resume(hcs_ensemble, tmp_path, monkeypatch):
+    """An HCS run killed after its first restart file is finished by the same call again: block
+    values and histogram counts bit-identical to the uninterrupted run (the same program)."""
+    h, res = hcs_ensemble
+    ck = tmp_path / "hcs.ckpt.npz"
+    write = dsmc.checkpoint.write_checkpoint
+
+    def write_then_die(path, run):
+        write(path, run)
+        raise KeyboardInterrupt("killed after the first restart file")
+
+    kw = dict(HCS_ENS, chunk_steps=20, checkpoint=ck, checkpoint_every_steps=30)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        dsmc.run_hcs(**kw)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
+    assert 30 <= dsmc.load_checkpoint(ck).position < 80
+    programs = dsmc.run.chunk_program._cache_size()
+    h2, r2 = dsmc.run_hcs(**kw, return_result=True)
+    assert dsmc.run.chunk_program._cache_size() == programs  # the fixture's program, no new one
+    assert r2.metadata["resumed_from"]["position"] >= 30 and not ck.exists()
+    assert np.array_equal(h2.block_values, h.block_values) and np.array_equal(r2.hcs, res.hcs)
+    assert np.array_equal(r2.histograms["gas"], res.histograms["gas"])
+
+
+@pytest.mark.slow  # a subprocess with two forced host devices compiles its own programs
+def test_hcs_ensemble_over_two_devices(hcs_ensemble, tmp_path):
+    """The HCS ensemble with one member per (forced host) device: the same block values as on one
+    device (to rounding: XLA may partition the reductions of a batch of one differently)."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    out = tmp_path / "dev.npz"
+    code = f"""
+import jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+from jaxcouette import dsmc
+assert len(jax.devices()) == 2
+h, r = dsmc.run_hcs(**{HCS_ENS!r}, devices=2, return_result=True)
+np.savez({str(out)!r}, devices=r.devices, hcs=r.hcs, v=np.asarray(r.state.gas.v), hist=r.histograms["gas"])
+"""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
+    h, res = hcs_ensemble
+    with np.load(out) as f:
+        assert int(f["devices"]) == 2
+        np.testing.assert_allclose(f["hcs"], res.hcs, rtol=1e-12)
+        np.testing.assert_allclose(f["v"], np.asarray(res.state.gas.v), rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(f["hist"][..., -1], res.histograms["gas"][..., -1])
+
+
 # --------------------------------------------------------------------------- Couette scenes
 def couette(**kw):
     args = dict(alpha=0.5, wall_speed=6.0, length=8.0, particles=1200, cells=40, dt=0.01,

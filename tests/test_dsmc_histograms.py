@@ -89,18 +89,18 @@ def test_checkpoint_resume_keeps_the_counts(equilibrium, tmp_path, monkeypatch):
     """A run killed after its first restart file, resumed: the same histogram counts bit for bit."""
     on, _ = equilibrium
     ck = tmp_path / "h.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, run):
         write(path, run)
         raise KeyboardInterrupt("killed after the first restart file")
 
     run = dict(key=3, steps=1600, transient=400, blocks=64, chunk_steps=500, checkpoint=ck,
-               checkpoint_every="500 steps")
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+               checkpoint_every_steps=500)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
         dsmc.simulate(on.scene, on.params, **run)
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     assert 400 < dsmc.load_checkpoint(ck).position < 1600
     back = dsmc.simulate(on.scene, on.params, **run)
     for k in on.histograms:
