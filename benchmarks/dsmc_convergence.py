@@ -73,11 +73,11 @@ def run_all(args):
         print(f"[convergence] {name}: {len(mem)} members x {N} particles/species, {steps} steps", flush=True)
         ck = path + ".ckpt"
         if os.path.exists(ck):  # an interrupted run: continue it
-            r = dsmc.resume(ck, progress=True, checkpoint_every=600)
+            r = dsmc.resume(ck, progress=True, checkpoint_every_seconds=600)
         else:
             r = dsmc.simulate(scene, params, key=args.key, steps=steps,
                               transient=(2 * steps) // 5 if name != "chi" else (5 * steps) // 9,
-                              blocks=12, progress=True, checkpoint=ck, checkpoint_every=600)
+                              blocks=12, progress=True, checkpoint=ck, checkpoint_every_seconds=600)
         r.save(path)
         with open(path[:-4] + ".members.json", "w") as f:
             json.dump([list(m) for m in mem], f)

@@ -4,8 +4,8 @@ float64 vs float32 particles, the kinetic model (``bgk``) vs inelastic hard sphe
 
 System: Couette B2 of docs/theory.md §9.5 (gk, α = α12 = 0.5, μ = 2, L = 8, U_w = 20, 100 cells,
 Δt = 0.01), ``--particles`` per species. Speed = particle-updates per second of all species and
-members (:func:`jaxcouette.dsmc.throughput`: the compiled time loop as ``simulate`` runs it,
-sampling every 5th step, compilation excluded). Every configuration runs in its own process (two
+members (:func:`jaxcouette.dsmc.throughput`, ``jaxcouette/dsmc/diagnostics.py``: the compiled time
+loop as ``simulate`` runs it, sampling every 5th step, compilation excluded). Every configuration runs in its own process (two
 host devices need ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before jax starts) and
 the configurations are measured in ``--rounds`` interleaved rounds, best round kept (the machine
 may be shared). Writes ``dsmc_throughput.csv`` (+ ``.json`` with settings, versions, machine).
@@ -66,18 +66,26 @@ COMPARE_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0), (30.0, 6.0), (45.0, 5.0)
 
 
 def _timed_loop(scene, params, steps, repeats):
-    """(wall s/step, CPU s/step), medians of ``repeats`` timed calls of the compiled chunk program
-    as :func:`jaxcouette.dsmc.throughput` runs it, after a warm-up that sizes the event tables
-    (written against the run module's internals, so that the same harness times older revisions)."""
+    """(wall s/step, CPU s/step, tables), medians of ``repeats`` timed calls of the compiled chunk
+    program as :func:`jaxcouette.dsmc.throughput` runs it, after a warm-up that sizes the event
+    tables. The current code: ``dsmc.throughput`` itself (its ``tables`` field). An older revision
+    (``--before``, without that field): the same measurement written against its run module's
+    internals (module-level names, or private with a leading _ in still older ones)."""
     import time
 
     import jax
     import numpy as np
 
+    from jaxcouette import dsmc
+
+    if "tables" in getattr(dsmc.Throughput, "_fields", ()):
+        t = dsmc.throughput(scene, params, steps=steps, repeats=repeats,
+                            warmup=min(100, max(10, int(2e7 / (scene.total_particles * params.ensemble_size)))))
+        return t.seconds_per_step, t.cpu_seconds_per_step, t.tables
     from jaxcouette.dsmc import run as R
     from jaxcouette.dsmc.step import grow_budgets, table_budgets, table_caps
 
-    def run_fn(name):  # module-level in this revision; private (leading _) in older ones (--before)
+    def run_fn(name):
         return getattr(R, name, None) or getattr(R, "_" + name)
 
     params = R.check_params(scene, params)

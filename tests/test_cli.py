@@ -31,6 +31,11 @@ def _err_line(capsys):
     ["figures"],                                      # missing --out
     ["fit", "does-not-exist.csv"],
     ["simulate", "--alpha", "0.5"],                   # missing --wall-speed
+    ["simulate", "--alpha", "0.5", "--wall-velocity-upper", "2"],   # one wall velocity, no --wall-speed
+    ["simulate", "--alpha", "0.5", "--wall-speed", "3", "--wall-velocity-lower", "0", "--wall-velocity-upper", "2"],
+    ["simulate", "--alpha", "0.5", "--wall-speed", "3", "--wall-temperature-lower", "0"],
+    ["simulate", "--alpha", "0.5", "--wall-speed", "3", "--checkpoint-every", "500"],  # unit missing
+    ["simulate", "--alpha", "0.5", "--wall-speed", "3", "--checkpoint-every-steps", "0"],
 ])
 def test_argument_errors_one_line_exit_2(argv, capsys):
     assert cli.main(argv) == 2
@@ -40,6 +45,37 @@ def test_argument_errors_one_line_exit_2(argv, capsys):
 def test_library_error_message_is_passed_through(capsys):
     assert cli.main(["sweep", "gas", "--alpha", "1.5"]) == 2
     assert "alpha" in _err_line(capsys)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--wall-speed", "3", "--wall-velocity-lower", "0", "--wall-velocity-upper", "2"],
+     ("wall_speed = 3.0", "2.0 - 0.0 = 2.0")),
+    (["--wall-speed", "3", "--wall-temperature-upper", "-1"], ("wall_temperature_upper",)),
+    (["--wall-speed", "3", "--checkpoint-every", "500"],
+     ("SECONDS", "--checkpoint-every-seconds 500", "--checkpoint-every-steps 500")),
+])
+def test_simulate_wall_and_checkpoint_errors_name_the_options(argv, words, capsys):
+    assert cli.main(["simulate", "--alpha", "0.5"] + argv) == 2
+    line = _err_line(capsys)
+    assert all(w in line for w in words), line
+
+
+@pytest.mark.slow  # a small DSMC run in-process
+def test_simulate_per_wall_options_end_to_end(tmp_path, capsys):
+    """`jaxcouette simulate` with per-wall velocities and temperatures and a restart interval in
+    steps: the JSON carries the walls (settings and the result rows)."""
+    out = tmp_path / "run.json"
+    rc = cli.main(["simulate", "--alpha", "1", "--wall-velocity-lower", "0", "--wall-velocity-upper", "2",
+                   "--wall-temperature-lower", "1", "--wall-temperature-upper", "1.5", "--particles", "400",
+                   "--steps", "200", "--checkpoint", str(tmp_path / "c.npz"), "--checkpoint-every-steps", "50",
+                   "--out", str(out)])
+    assert rc == 0
+    assert "walls at u_x = 0, 2, T_lower = 1, T_upper = 1.5" in capsys.readouterr().out
+    meta = json.loads(out.read_text())
+    assert meta["settings"]["wall_velocity_upper"] == 2.0 and meta["settings"]["wall_temperature_upper"] == 1.5
+    row = meta["results"]
+    assert (row["wall_speed"], row["wall_temperature"], row["wall_temperature_lower"]) == (2.0, 1.25, 1.0)
+    assert not (tmp_path / "c.npz").exists()
 
 
 def test_console_script_exit_status():

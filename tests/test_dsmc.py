@@ -366,6 +366,70 @@ def test_run_couette_checkpoint_every_steps_resumes(ens, ens_m, tmp_path, monkey
     assert both.due(500, 1.0) and both.due(10, 60.0) and not both.due(499, 59.0)
 
 
+def test_wall_velocity_shift_is_galilean(ens, ens_m):
+    """Both walls of the fixture ensemble moved by V = 3 (wall_velocity_lower/upper; the same scene,
+    the same program, the same keys): a, γ, η*, N, M, P_yy/p, χ within one error of the unshifted
+    members (equal to rounding: the step is shift-invariant but for the last bits), u_x shifted by
+    V. The CSV rows keep wall_speed and wall_temperature beside the per-wall values."""
+    V = 3.0
+    scene, params = ens_setup()
+    shifted = params._replace(wall_velocity_lower=params.wall_velocity_lower + V,
+                              wall_velocity_upper=params.wall_velocity_upper + V)
+    r = dsmc.simulate(scene, shifted, **ENS_RUN)
+    m = dsmc.measure(r)
+    for k in ("a", "gamma", "eta", "N", "M", "Pyy", "chi"):
+        x, x0 = np.asarray(getattr(m, k)), np.asarray(getattr(ens_m, k))
+        assert np.all(np.abs(x - x0) <= np.asarray(getattr(ens_m, k + "_err"))), (k, x, x0)
+    for i in range(2):
+        du = dsmc.profiles(r, "gas", member=i)["u"][:, 0] - dsmc.profiles(ens, "gas", member=i)["u"][:, 0]
+        np.testing.assert_allclose(du, V, atol=1e-9)
+    row = m.rows()[0]
+    assert (row["wall_speed"], row["wall_temperature"]) == (4.0, 1.0)
+    assert (row["wall_velocity_lower"], row["wall_velocity_upper"]) == (-2.0 + V, 2.0 + V)
+
+
+def test_files_of_the_older_layout_load_and_resume(ens, tmp_path, monkeypatch):
+    """Result and checkpoint files written before the per-wall fields (format /1: params
+    wall_speed, wall_temperature) load as their symmetric walls, bit for bit: a result gives the
+    same measurement, a restart file (converted from one of this run) resumes to the fixture run."""
+    old_walls = lambda d: dict({k: v for k, v in d.items() if not k.startswith("wall_")},  # noqa: E731
+                               wall_speed=np.asarray(ens.params.wall_speed).tolist(),
+                               wall_temperature=np.asarray(ens.params.wall_temperature).tolist())
+    path = tmp_path / "r.npz"
+    ens.save(path)
+    with np.load(path) as f:
+        arrays = {k: np.array(f[k]) for k in f.files}
+    meta = json.loads(str(arrays.pop("metadata")))
+    meta["format"] = "jaxcouette.dsmc.result/1"
+    meta["settings"]["params"] = old_walls(meta["settings"]["params"])
+    np.savez(path, metadata=np.array(json.dumps(meta)), **arrays)
+    back = dsmc.load_result(path)
+    assert all(np.array_equal(a, b) for a, b in zip(back.params, ens.params))
+    ck = tmp_path / "old.ckpt.npz"
+    write = dsmc.checkpoint.write_checkpoint
+
+    def write_then_die(path, run):
+        write(path, run)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
+    scene, params = ens_setup()
+    with pytest.raises(KeyboardInterrupt):
+        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every_steps=200, **ENS_RUN)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
+    with np.load(ck) as f:
+        arrays = {k: np.array(f[k]) for k in f.files}
+    meta = json.loads(str(arrays.pop("checkpoint")))
+    meta["settings"]["format"] = "jaxcouette.dsmc.checkpoint/1"
+    p = old_walls({k[len("params_"):]: arrays.pop(k) for k in list(arrays) if k.startswith("params_")})
+    np.savez(ck, checkpoint=np.array(json.dumps(meta)), **{f"params_{k}": np.asarray(v) for k, v in p.items()},
+             **arrays)
+    assert all(np.array_equal(a, b) for a, b in zip(dsmc.load_checkpoint(ck).params, params))
+    resumed = dsmc.simulate(scene, params, checkpoint=ck, **ENS_RUN)
+    assert resumed.metadata["resumed_from"]["position"] >= 200
+    assert same_sums(resumed, ens) and same_state(resumed.state, ens.state)
+
+
 def test_equal_models_are_one_scene_one_program_one_checkpoint(ens, tmp_path, monkeypatch):
     """model=jc.GK, "gk" and CollisionModel("mine", 1.0) are one scene: equal, same hash, no new
     compilation, and each accepts the other's restart file."""
