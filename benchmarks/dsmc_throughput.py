@@ -14,6 +14,12 @@ may be shared). Writes ``dsmc_throughput.csv`` (+ ``.json`` with settings, versi
     python benchmarks/dsmc_throughput.py --accuracy [--steps 10000]   # float32 vs float64 at B2
     python benchmarks/dsmc_throughput.py --scaling [--before REV] [--sizes 1e4,1e5,1e6] [--repeats 5]
 
+``--hcs [--before REV]``: the homogeneous cooling state (``run_hcs``: gas alone and with a tracer,
+hard spheres and the kinetic model, ``--particles`` per species) timed as a whole run after a first
+call that compiles it (the second call reuses its tables, so it compiles nothing), with the current
+code and, interleaved, with the package of revision REV — e.g. the HCS loop before it ran on
+``simulate`` (it drew its tables behind an ``optimization_barrier``). Writes ``dsmc_hcs_speed.csv``.
+
 ``--scaling``: cost per particle-update against N (10⁴…10⁶ gas particles, alone or with one tracer
 species of as many), both operators, float64 and float32; and the ensemble of ``jaxcouette
 compare`` (5 members, (U_w, L_sim) = (7, 10) … (45, 5), 10⁴ particles per species, two tracers)
@@ -161,6 +167,81 @@ def scaling_one(cfg):
         print(json.dumps(row), flush=True)
 
 
+HCS_CASES = (("hard_spheres", None), ("hard_spheres", 2.0), ("bgk", None), ("bgk", 2.0))
+
+
+def hcs_one(cfg):
+    """One process: run_hcs once to compile, then timed calls with the same tables (medians)."""
+    import time
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from jaxcouette import dsmc
+
+    kw = dict(alpha=0.5, particles=cfg["particles"], steps=cfg["steps"], transient=cfg["steps"] // 5, blocks=8,
+              key=0, collisions=cfg["collisions"], mass_ratio=cfg["mass_ratio"])
+    first = dsmc.run_hcs(**kw)
+    wall = []
+    for _ in range(cfg["repeats"]):
+        t = time.perf_counter()
+        dsmc.run_hcs(**dict(kw, tables=first.budgets))
+        wall.append(time.perf_counter() - t)
+    s_per_step = float(np.median(wall)) / cfg["steps"]
+    P = cfg["particles"] * (2 if cfg["mass_ratio"] else 1)
+    print(json.dumps(dict(cfg, ms_per_step=1e3 * s_per_step, ns_per_update=1e9 * s_per_step / P)), flush=True)
+
+
+def hcs_speed(args):
+    import shutil
+    import tempfile
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(here)
+    codes = [("now", root)]
+    tmp = None
+    if args.before:
+        tmp = tempfile.mkdtemp(prefix="jaxcouette-before-")
+        subprocess.run(f"git -C {root} archive {args.before} jaxcouette | tar -x -C {tmp}", shell=True, check=True)
+        codes.insert(0, (f"before ({args.before})", tmp))
+    rows = []
+    for rnd in range(args.rounds):
+        for coll, mu in HCS_CASES:
+            for name, path in codes:  # interleaved: before/now of one case one after the other
+                cfg = dict(code=name, round=rnd + 1, collisions=coll, mass_ratio=mu, particles=args.particles,
+                           steps=args.steps, repeats=args.repeats)
+                env = dict(os.environ, PYTHONPATH=path)
+                env.pop("XLA_FLAGS", None)
+                out = subprocess.run([sys.executable, __file__, "--hcs-one", json.dumps(cfg)], env=env, cwd=here,
+                                     capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+                r = json.loads(out)
+                rows.append(r)
+                print(f"round {r['round']} {r['code']:>20s} {coll:>12s} tracer={mu}: {r['ms_per_step']:8.2f} ms/step "
+                      f"{r['ns_per_update']:7.1f} ns/update", flush=True)
+    if tmp:
+        shutil.rmtree(tmp, ignore_errors=True)
+    import common
+
+    print("\n" + common.machine())
+    best = {}
+    for r in rows:
+        k = (r["code"], r["collisions"], r["mass_ratio"])
+        best[k] = min(best.get(k, float("inf")), r["ms_per_step"])
+    for coll, mu in HCS_CASES:
+        vals = {c: best[(c, coll, mu)] for c, _ in codes}
+        line = "  ".join(f"{c}: {v:.2f} ms/step" for c, v in vals.items())
+        if len(codes) == 2:
+            line += f"  before/now = {vals[codes[0][0]] / vals['now']:.2f}"
+        print(f"{coll:>12s} tracer={mu}: {line}")
+    path = common.write_rows(rows, os.path.join(args.out, "dsmc_hcs_speed.csv"), system="HCS alpha = 0.5",
+                             particles=args.particles, steps=args.steps, before=args.before,
+                             load_at_end=os.getloadavg(), cores=os.cpu_count(),
+                             note="shared machine: best of rounds of the median of repeats")
+    print(f"wrote {path}")
+
+
 def scaling(args):
     import shutil
     import tempfile
@@ -281,6 +362,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=5, help="--scaling: timed calls per measurement (median)")
     ap.add_argument("--updates", type=float, default=1e7, help="--scaling: particle-updates per timed call")
     ap.add_argument("--ensemble-particles", type=int, default=10_000, help="--scaling: per species and member")
+    ap.add_argument("--hcs", action="store_true", help="time run_hcs (and --before REV's), interleaved")
+    ap.add_argument("--hcs-one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--scaling-one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="out")
@@ -289,6 +372,10 @@ def main():
         return one(json.loads(args.one))
     if args.scaling_one:
         return scaling_one(json.loads(args.scaling_one))
+    if args.hcs_one:
+        return hcs_one(json.loads(args.hcs_one))
+    if args.hcs:
+        return hcs_speed(args)
     if args.scaling:
         return scaling(args)
     if args.accuracy:

@@ -10,6 +10,7 @@ docs/theory.md (the package never reads the spec at run time):
 * §9.5, run B2: the DSMC − theory offsets of the spec's 4×10⁴-particle validation run (used as the
   systematic allowance of the B2 test; the theory itself is evaluated here, at the measured a).
 """
+import dataclasses
 import json
 import math
 import os
@@ -195,6 +196,8 @@ def test_same_key_bit_identical_and_save_load(ens, ens_m, tmp_path):
     np.testing.assert_array_equal(back.params.wall_speed, params.wall_speed)
     meta = back.metadata
     assert meta["versions"]["jax"] == jax.__version__ and meta["settings"]["steps"] == ENS_RUN["steps"]
+    with pytest.raises(dataclasses.FrozenInstanceError):  # results are values: derive, never overwrite
+        back.scene = scene
     m2 = dsmc.measure(back)
     np.testing.assert_array_equal(m2.a, ens_m.a)
 
@@ -426,7 +429,7 @@ def test_files_of_the_older_layout_load_and_resume(ens, tmp_path, monkeypatch):
              **arrays)
     assert all(np.array_equal(a, b) for a, b in zip(dsmc.load_checkpoint(ck).params, params))
     resumed = dsmc.simulate(scene, params, checkpoint=ck, **ENS_RUN)
-    assert resumed.metadata["resumed_from"]["position"] >= 200
+    assert resumed.metadata["resumed_from"]["position"] >= 200 and resumed.scene is scene  # a new value
     assert same_sums(resumed, ens) and same_state(resumed.state, ens.state)
 
 
@@ -648,6 +651,33 @@ def test_walls_emit_a_flux_maxwellian_at_the_wall_temperature():
     assert abs(np.mean(v[:, 0])) < 5 * math.sqrt(T_w / N) and abs(np.mean(v[:, 2])) < 5 * math.sqrt(T_w / N)
 
 
+def test_each_wall_emits_its_own_flux_maxwellian():
+    """Per-wall values (wall_velocity_lower/upper, wall_temperature_lower/upper): particles about to
+    cross the lower wall (u = 1.5, T = 0.5) and the upper wall (u = -1, T = 2) are re-emitted from
+    their own wall's flux Maxwellian (⟨v_x⟩ = u, var v_x = var v_z = T, ⟨v_y²⟩ = 2T, v_y away from
+    the wall). Tolerances: 5 standard errors of the N/2 = 10 000 means, as in the test above (the
+    shapes of the test above: its compiled operations are reused)."""
+    N = 20_000
+    walls = dict(lower=(1.5, 0.5), upper=(-1.0, 2.0))
+    scene, params = dsmc.couette(alpha=1.0, length=8.0, particles=N,
+                                 wall_velocity_lower=walls["lower"][0], wall_velocity_upper=walls["upper"][0],
+                                 wall_temperature_lower=walls["lower"][1], wall_temperature_upper=walls["upper"][1])
+    st = dsmc.init_state(scene, params, 4)
+    half = float(params.length) / 2
+    top = np.arange(N) < N // 2
+    y = jnp.where(top, half - 1e-4, -half + 1e-4)
+    v = jnp.stack([jnp.zeros(N), jnp.where(top, 3.0, -3.0), jnp.zeros(N)], axis=1)
+    new = dsmc.single_step(scene, params, st._replace(species=(st.gas._replace(y=y, v=v),))).state.gas
+    vv, yy, n = np.asarray(new.v), np.asarray(new.y), N // 2
+    for sel, (u, T), sign in ((top, walls["upper"], -1), (~top, walls["lower"], 1)):
+        w = vv[sel]
+        assert np.all(sign * w[:, 1] > 0) and np.all(np.abs(yy[sel]) < half)
+        assert abs(np.mean(w[:, 0]) - u) < 5 * math.sqrt(T / n) and abs(np.mean(w[:, 2])) < 5 * math.sqrt(T / n)
+        assert abs(np.mean((w[:, 0] - u) ** 2) - T) < 5 * T * math.sqrt(2 / n)
+        assert abs(np.mean(w[:, 2] ** 2) - T) < 5 * T * math.sqrt(2 / n)
+        assert abs(np.mean(w[:, 1] ** 2) - 2 * T) < 5 * 2 * T / math.sqrt(n)
+
+
 def test_relaxation_conserves_on_average_and_drag_cools():
     """One collision stage in a homogeneous box: momentum and energy are conserved by the BGK step
     (Lees–Edwards: exactly; walls: on average, no fix-up), and the drag multiplies the peculiar
@@ -714,6 +744,12 @@ def test_measurement_is_the_theory_dialect(ens, ens_m):
     m = ens_m
     gas_names = set(jc.GasSolution._fields) & set(dsmc.GAS_FIELDS)
     assert gas_names == set(dsmc.GAS_FIELDS)
+    # the Measurement's fields are generated from the two lists and the suffixes (one source of truth)
+    names = {f.name for f in dataclasses.fields(dsmc.Measurement)}
+    measured = {k + s for k in dsmc.GAS_FIELDS + dsmc.IMPURITY_FIELDS for s in ("", "_err", "_neff", "_ens_err")}
+    assert names - measured == {"cov_a_gamma", "cov_a_chi", "cov_gamma_chi", "p_spread", "du_max", "n_ratio_spread",
+                                "chi_spread", "replicates", "params", "scene", "run", "velocity_histograms"}
+    assert measured <= names
     assert set(dsmc.IMPURITY_FIELDS) <= set(jc.ImpuritySolution._fields)
     assert m.a.shape == (2,) and m.chi.shape == (2, 1) and m.cov_a_chi.shape == (2, 1)
     assert m.replicates["chi"].shape == (2, ENS_RUN["blocks"], 1)

@@ -7,10 +7,10 @@ between elastic walls at rest at different temperatures the steady state conduct
 exact balance laws ∂_y q_y = 0 and ∂_y P_yy = 0 (no flow, no viscous heating), Fourier's law with
 the kinetic model's κ* = 1 (its Navier–Stokes value, the theory's κ* at a = 0, α = 1); moving both
 walls by V is a Galilean shift (every reduced quantity the same, u_x shifted by V). The bit-identity
-of symmetric walls with the code before the per-wall fields: ``benchmarks/dsmc_same_bits.py``.
+of symmetric walls with the code before the per-wall fields: ``benchmarks/dsmc_same_bits.py``. Each
+wall's own flux Maxwellian and the Galilean shift at the fixture size: ``tests/test_dsmc.py`` (they
+share its compiled programs).
 """
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -59,37 +59,6 @@ def test_wall_keywords_and_their_rules():
     # Lees–Edwards params have walls at rest (unused)
     le = make_params(n_impurities=0, alpha=0.5, dt=0.02, length=1.0, shear_rate=1.0)
     assert float(le.wall_speed) == 0.0 and float(le.wall_temperature) == 1.0
-
-
-def test_each_wall_emits_its_own_flux_maxwellian():
-    """Particles about to cross the lower wall (u = 1.5, T = 0.5) and the upper wall (u = -1,
-    T = 2), gas and a tracer of mass 2: each is re-emitted from its own wall's flux Maxwellian.
-    Tolerances: 5 standard errors of the N/2 = 10 000 means (var(v_x²) = 2(T/m)² for a Gaussian
-    component about its mean, var(v_y²) = 4(T/m)² for v_y² = 2(T/m)·Exp(1))."""
-    N = 20_000
-    walls = dict(lower=(1.5, 0.5), upper=(-1.0, 2.0))
-    scene, params = dsmc.couette(alpha=1.0, length=8.0, particles=N, cells=4, mass_ratio=2.0,
-                                 wall_velocity_lower=walls["lower"][0], wall_velocity_upper=walls["upper"][0],
-                                 wall_temperature_lower=walls["lower"][1], wall_temperature_upper=walls["upper"][1])
-    st = dsmc.init_state(scene, params, 4)
-    half = float(params.length) / 2
-    top = jnp.arange(N) < N // 2
-    y = jnp.where(top, half - 1e-4, -half + 1e-4)
-    v = jnp.stack([jnp.zeros(N), jnp.where(top, 3.0, -3.0), jnp.zeros(N)], axis=1)
-    st = st._replace(species=tuple(sp._replace(y=y, v=v) for sp in st.species))
-    new = dsmc.single_step(scene, params, st).state
-    n = N // 2
-    for s, m in ((0, 1.0), (1, 2.0)):
-        vv, yy = np.asarray(new.species[s].v), np.asarray(new.species[s].y)
-        for sel, (u, T), sign in ((np.asarray(top), walls["upper"], -1), (~np.asarray(top), walls["lower"], 1)):
-            w = vv[sel]
-            t = T / m
-            assert np.all(sign * w[:, 1] > 0) and np.all(np.abs(yy[sel]) < half)
-            assert abs(np.mean(w[:, 0]) - u) < 5 * math.sqrt(t / n)
-            assert abs(np.mean(w[:, 2])) < 5 * math.sqrt(t / n)
-            assert abs(np.mean((w[:, 0] - u) ** 2) - t) < 5 * t * math.sqrt(2 / n)
-            assert abs(np.mean(w[:, 2] ** 2) - t) < 5 * t * math.sqrt(2 / n)
-            assert abs(np.mean(w[:, 1] ** 2) - 2 * t) < 5 * 2 * t / math.sqrt(n)
 
 
 # ------------------------------------------------------------------------------ slow validation
