@@ -184,14 +184,16 @@ def hcs_one(cfg):
     kw = dict(alpha=0.5, particles=cfg["particles"], steps=cfg["steps"], transient=cfg["steps"] // 5, blocks=8,
               key=0, collisions=cfg["collisions"], mass_ratio=cfg["mass_ratio"])
     first = dsmc.run_hcs(**kw)
-    wall = []
+    wall, cpu = [], []
     for _ in range(cfg["repeats"]):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         dsmc.run_hcs(**dict(kw, tables=first.budgets))
         wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     s_per_step = float(np.median(wall)) / cfg["steps"]
     P = cfg["particles"] * (2 if cfg["mass_ratio"] else 1)
-    print(json.dumps(dict(cfg, ms_per_step=1e3 * s_per_step, ns_per_update=1e9 * s_per_step / P)), flush=True)
+    print(json.dumps(dict(cfg, ms_per_step=1e3 * s_per_step, ns_per_update=1e9 * s_per_step / P,
+                          cpu_ms_per_step=1e3 * float(np.median(cpu)) / cfg["steps"])), flush=True)
 
 
 def hcs_speed(args):
@@ -219,22 +221,24 @@ def hcs_speed(args):
                 r = json.loads(out)
                 rows.append(r)
                 print(f"round {r['round']} {r['code']:>20s} {coll:>12s} tracer={mu}: {r['ms_per_step']:8.2f} ms/step "
-                      f"{r['ns_per_update']:7.1f} ns/update", flush=True)
+                      f"(CPU {r['cpu_ms_per_step']:8.2f}) {r['ns_per_update']:7.1f} ns/update", flush=True)
     if tmp:
         shutil.rmtree(tmp, ignore_errors=True)
     import common
 
     print("\n" + common.machine())
-    best = {}
-    for r in rows:
-        k = (r["code"], r["collisions"], r["mass_ratio"])
-        best[k] = min(best.get(k, float("inf")), r["ms_per_step"])
-    for coll, mu in HCS_CASES:
-        vals = {c: best[(c, coll, mu)] for c, _ in codes}
-        line = "  ".join(f"{c}: {v:.2f} ms/step" for c, v in vals.items())
-        if len(codes) == 2:
-            line += f"  before/now = {vals[codes[0][0]] / vals['now']:.2f}"
-        print(f"{coll:>12s} tracer={mu}: {line}")
+    for what in ("ms_per_step", "cpu_ms_per_step"):  # best round of wall and of CPU time per step
+        print(f"best of {args.rounds} rounds, {'wall' if what == 'ms_per_step' else 'CPU (all threads)'} ms/step:")
+        best = {}
+        for r in rows:
+            k = (r["code"], r["collisions"], r["mass_ratio"])
+            best[k] = min(best.get(k, float("inf")), r[what])
+        for coll, mu in HCS_CASES:
+            vals = {c: best[(c, coll, mu)] for c, _ in codes}
+            line = "  ".join(f"{c}: {v:.2f}" for c, v in vals.items())
+            if len(codes) == 2:
+                line += f"  before/now = {vals[codes[0][0]] / vals['now']:.2f}"
+            print(f"  {coll:>12s} tracer={mu}: {line}")
     path = common.write_rows(rows, os.path.join(args.out, "dsmc_hcs_speed.csv"), system="HCS alpha = 0.5",
                              particles=args.particles, steps=args.steps, before=args.before,
                              load_at_end=os.getloadavg(), cores=os.cpu_count(),
