@@ -52,7 +52,11 @@ def test_wall_keywords_and_their_rules():
     with pytest.raises(ValueError, match="ensemble"):
         dsmc.couette(wall_speed=1.0, wall_temperature_upper=[1.0, 3.0], wall_velocity_lower=[0.0, 1.0, 2.0],
                      wall_velocity_upper=[1.0, 2.0, 3.0], **base)
-    # params of the older layout (wall_speed, wall_temperature) read as the symmetric walls
+    # per-wall params survive the files' dict round trip; the older layout reads as symmetric walls
+    _, w = dsmc.couette(wall_velocity_lower=[0.0, 1.0], wall_velocity_upper=2.0, wall_temperature_lower=0.5,
+                        wall_temperature_upper=[2.0, 3.0], **base)
+    assert all(np.array_equal(a, b) for a, b in zip(Params.from_dict(w.to_dict()), w))
+    assert np.array_equal(w.wall_speed, [2.0, 1.0]) and np.array_equal(w.wall_temperature, [1.25, 1.75])
     old = {k: v for k, v in p.to_dict().items() if not k.startswith("wall_")}
     back = Params.from_dict(dict(old, wall_speed=4.0, wall_temperature=2.0))
     assert all(np.array_equal(a, b) for a, b in zip(back, p))

@@ -332,14 +332,6 @@ def _finish(run: _ckpt.Progress, *, devices, t_start, cc, squeeze, extra_metadat
     return dataclasses.replace(res, metadata=dict(run_metadata(**res.settings()), **(extra_metadata or {})))
 
 
-_CHECKPOINT_EVERY_DOC = """checkpoint_every_steps: write the restart file at the first chunk boundary after every
-            this many steps (``chunk_steps`` bounds the granularity).
-        checkpoint_every_seconds: ... after this many seconds of wall time (0: after every chunk).
-            With both, whichever comes first; with neither, every 300 s.
-        checkpoint_every: older form, only a string naming its unit (``"500 steps"``, ``"300 s"``;
-            FutureWarning); a plain number is refused (it meant seconds: give the unit)."""
-
-
 def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 0, blocks: Optional[int] = None,
              state: Optional[State] = None, progress=None, chunk_steps: int = 2000, devices=None,
              checkpoint=None, checkpoint_every_steps=None, checkpoint_every_seconds=None, tables=None,
@@ -371,7 +363,12 @@ def simulate(scene: Scene, params: Params, *, key, steps: int, transient: int = 
             transient, blocks), the run resumes from it; any other existing file (another run's
             checkpoint, a corrupt or truncated file) raises ValueError naming it and is left
             untouched.
-        {checkpoint_every}
+        checkpoint_every_steps: write the restart file at the first chunk boundary after every
+            this many steps (``chunk_steps`` bounds the granularity).
+        checkpoint_every_seconds: write it after this many seconds of wall time (0: after every chunk).
+            With both, whichever comes first; with neither, every 300 s.
+        checkpoint_every: older form, only a string naming its unit (``"500 steps"``, ``"300 s"``;
+            FutureWarning); a plain number is refused (it meant seconds: give the unit).
         tables: initial event-table rows ``(collision, wall)`` (default: estimated by
             :func:`~.step.table_budgets`). A tuning knob: tables grow when used up, an overflow
             is redone, and the results do not depend on it.
@@ -444,5 +441,3 @@ def resume(path, *, progress=None, devices=None, checkpoint=True, checkpoint_eve
                                          legacy=checkpoint_every)
     return _resume(path, progress=progress, devices=devices, checkpoint=checkpoint, interval=interval)
 
-
-simulate.__doc__ = simulate.__doc__.replace("{checkpoint_every}", _CHECKPOINT_EVERY_DOC)
