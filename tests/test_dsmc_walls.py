@@ -90,7 +90,9 @@ def test_heat_conduction_and_galilean_shift():
     flux q_y < 0 (downwards) and uniform, P_yy and p = nT uniform (relative slopes across the channel
     within 4 jackknife errors; p allows 2 % more for the Burnett anisotropy P_yy − p), T rising
     towards the hot wall, and κ* = 1 (the model's Navier–Stokes value) within 4 errors + 10 % for
-    the Knudsen layers inside the fitted bulk. Members 1, 2 (α = 0.7, U_w = 4): the same run (same
+    the Knudsen layers inside the fitted bulk of this 5.7-mean-free-path channel. Measured (key 6):
+    q_y = −0.254 ± 0.011, slopes q_y −0.21 ± 0.08, P_yy 0.002 ± 0.024, p 0.004 ± 0.021, κ* =
+    0.84 ± 0.06. Members 1, 2 (α = 0.7, U_w = 4): the same run (same
     key) with both walls moved by V = 3: a, γ, η*, N, M, P_yy/p within one error of each other
     (here equal to rounding: the step is shift-invariant but for the last bits), u_x shifted by V."""
     k0, k1 = jax.random.key(6), jax.random.key(5)
