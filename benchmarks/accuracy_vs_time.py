@@ -2,7 +2,7 @@
 
 For every rule (the named levels, log-trapezoid node counts, Gauss–Laguerre for comparison):
   * max relative error of F_{0,m}, F_{1,m} (m = 0..4) over the reference table of docs/theory.md §10.1
-    (recomputed at 30 digits with jaxcouette.reference), split into y > 0 and y < 0 rows;
+    (recomputed at 30 digits with tests/references/reference.py), split into y > 0 and y < 0 rows;
   * time per F evaluation in a jitted batch of 10^5 (y, z) points;
   * cost per point of solve_gas (forward, and with d/da) and solve_impurity (forward, with d/dmu)
     in a jitted batch of 10^4 shear rates (compile time reported separately).
@@ -23,7 +23,7 @@ import jax.numpy as jnp  # noqa: E402
 import jaxcouette as jc  # noqa: E402
 
 import common  # noqa: E402
-from jaxcouette import reference  # noqa: E402
+import reference  # noqa: E402  (tests/references/reference.py, on the path through common)
 
 # the (y, z) rows of docs/theory.md §10.1; the references are recomputed here at 30 digits (mpmath)
 F_ROWS = [(-0.05, 0.0), (-0.05, 0.25), (-0.05, 0.5), (0.01, 0.0), (0.01, 0.25), (0.01, 0.5), (0.1, 0.0),

@@ -6,6 +6,10 @@ this directory, which Python puts on ``sys.path`` when a script runs).
 * :func:`timed_py` — mean seconds per item of a plain Python function over a list of inputs;
 * :func:`write_rows` — a list of dicts as CSV with a JSON sidecar of settings, versions, machine;
 * :data:`MACHINE` — one line naming the machine, printed at the top of every table.
+
+Importing it also puts ``tests/references`` on ``sys.path``: ``import reference`` (after ``import
+common``) is the independent mpmath/SciPy implementation of tests/references/reference.py, which is
+not part of the package.
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import csv
 import json
 import math
 import pathlib
+import sys
 import time
 from typing import NamedTuple
 
@@ -20,7 +25,12 @@ import jax
 
 from jaxcouette.metadata import jsonable, machine_line, run_metadata
 
-__all__ = ["Timing", "timed", "timed_py", "write_rows", "machine_line"]
+__all__ = ["Timing", "timed", "timed_py", "write_rows", "machine_line", "REFERENCES"]
+
+#: the directory of the independent references (``import reference`` after ``import common``)
+REFERENCES = pathlib.Path(__file__).resolve().parents[1] / "tests" / "references"
+if str(REFERENCES) not in sys.path:
+    sys.path.insert(0, str(REFERENCES))
 
 
 class Timing(NamedTuple):

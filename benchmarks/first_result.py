@@ -112,7 +112,7 @@ def main(argv=None):
                 env["JAXCOUETTE_CACHE_DIR"] = str(d)
             else:
                 env.update(extra)
-            extra_args = [str(ROOT / "jaxcouette" / "reference.py")] if code is SCIPY else []
+            extra_args = [str(ROOT / "tests" / "references" / "reference.py")] if code is SCIPY else []
             dt, stdout = run(code, env, *extra_args)
             row[name] = dt
             if code is FIRST:

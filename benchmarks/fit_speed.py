@@ -81,7 +81,7 @@ def scipy_fit(d):
     """least_squares on quad + brentq residuals (the same whitened residuals, a exact)."""
     from scipy.optimize import least_squares
 
-    from jaxcouette.reference import chi_sp, critical_sp, gamma_sp
+    from reference import chi_sp, critical_sp, gamma_sp  # tests/references (on the path through common)
 
     def resid(p):
         al, a12 = p

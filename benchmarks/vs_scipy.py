@@ -51,7 +51,7 @@ import numpy as np  # noqa: E402
 import common  # noqa: E402
 import jaxcouette as jc  # noqa: E402
 
-from jaxcouette import reference as ref  # noqa: E402
+import reference as ref  # noqa: E402  (tests/references/reference.py, on the path through common)
 
 ALPHA = 0.5
 Z = (1.0 - ALPHA) / 2.0  # preset "gk"
@@ -59,7 +59,7 @@ MU, OMEGA, ALPHA12 = 2.0, 1.0, 0.5
 A_MAX = 2.5
 
 # ============================================================================ SciPy script and mpmath
-# Both come from jaxcouette.reference (written from the formulas, independent of the package's
+# Both come from tests/references/reference.py (written from the formulas, independent of the package's
 # numerics); gamma_c for the SciPy brentq bracket is the package's (computed once per z, not timed).
 sp_F = ref.F_sp
 

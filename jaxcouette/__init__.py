@@ -10,19 +10,24 @@ Public entry points (one per job; every result is a NamedTuple pytree):
 * impurity: :func:`solve_impurity` → :class:`ImpuritySolution`; :func:`impurity_rates`,
   :func:`impurity_residual`;
 * collision models: :func:`zeta_over_nu`, :class:`CollisionModel`, :class:`CustomModel`;
+* the physical system as one value: :class:`System` (gas α or z, model; :class:`Tracer` species),
+  accepted as ``system=`` by every entry point above (and the DSMC, fit, CLI ``--system``);
+  :func:`theory_at` — every gas and impurity field at a system, in its shapes;
 * why a point failed: :class:`Result`;
 * fitting: :mod:`jaxcouette.fit`; simulation: :mod:`jaxcouette.dsmc`; internals worth seeing:
-  :mod:`jaxcouette.diagnostics`; independent references: :mod:`jaxcouette.reference`.
+  :mod:`jaxcouette.diagnostics` (independent mpmath/SciPy references for the tests and benchmarks:
+  ``tests/references/reference.py``, not part of the package).
 
 The same parameter names everywhere: ``alpha=`` or ``z=`` (with ``model=``) for the gas,
 ``alpha12=``, ``mass_ratio=``, ``size_ratio=`` for the impurity; keyword-only where a function
-takes more than one.
+takes more than one; or ``system=`` in their place (one rule: a keyword given beside it must
+equal the system's value, else ValueError naming both).
 
 Importing jaxcouette does not change JAX's configuration. The theory needs float64: enable it
 with ``jax.config.update("jax_enable_x64", True)``; public functions raise
 :class:`PrecisionError` otherwise (see :func:`allow_float32`).
 """
-__version__ = "0.2.0"
+from ._version import __version__
 
 from ._config import PrecisionError, allow_float32
 from .critical import CriticalPoint, critical_point, threshold_shear, threshold_slope
@@ -31,9 +36,12 @@ from .ffunctions import F0m, F1m, HeatFluxIntegrals, heat_flux_integrals
 from .gas import GasRheology, GasSolution, gas_a2, gas_rheology, solve_gas
 from .impurity import ImpuritySolution, impurity_residual, solve_impurity
 from .metadata import run_metadata
-from .models import GK, VISCOSITY, CollisionModel, CustomModel, ImpurityRates, impurity_rates, zeta_over_nu
+from .models import GK, VISCOSITY, CollisionModel, CustomModel, ImpurityRates
 from .quadrature import LEVELS, GaussLaguerre, LogTrapezoid
+from .rates import impurity_rates, zeta_over_nu
 from .result import Result
+from .system import System, Tracer
+from .theory import SystemTheory, theory_at
 
 __all__ = [
     "F0m",
@@ -69,6 +77,10 @@ __all__ = [
     "velocity_marginal",
     "velocity_distribution",
     "velocity_density",
+    "System",
+    "Tracer",
+    "theory_at",
+    "SystemTheory",
 ]
 
 
@@ -76,6 +88,6 @@ def __getattr__(name):
     # submodules with heavier imports (optax, matplotlib, the simulator) load on first use
     import importlib
 
-    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "reference"):
+    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "sweep", "comparison", "plotting"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'jaxcouette' has no attribute {name!r}")

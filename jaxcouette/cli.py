@@ -12,9 +12,14 @@ Subcommands::
     jaxcouette simulate --alpha 1 --wall-speed 0 --wall-temperature-lower 1 --wall-temperature-upper 2 ...
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
+    jaxcouette system --alpha 0.5 --model viscosity --mass-ratio 2 --out s.json   # a System as JSON
+    jaxcouette sweep impurity --system s.json       # ... and every physics subcommand takes --system FILE
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
+``--system FILE`` (sweep, simulate, compare, figures, fit) reads a :class:`~jaxcouette.System` written by
+``jaxcouette system`` (:meth:`System.to_dict`'s JSON) in place of the physics flags; a flag given as well
+must equal the system's value (the one rule of :func:`jaxcouette.system.resolve`), else an error naming both.
 Errors in the arguments or from the library print one line ``jaxcouette: error: <message>`` on stderr
 and exit with status 2.  The CLI enables float64 (``jax_enable_x64``) itself.
 """
@@ -72,15 +77,61 @@ def _jsonable(x):
 
     return jsonable(x)
 
+
+def _load_system(path):
+    """The :class:`~jaxcouette.System` of a ``--system`` file (``System.to_dict``'s JSON), or None."""
+    if path is None:
+        return None
+    from .system import System
+
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise CLIError(f"--system: no such file: {path}")
+    try:
+        d = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise CLIError(f"--system {path}: not a JSON file ({e})")
+    if not isinstance(d, dict):
+        raise CLIError(f"--system {path}: expected a System's JSON object (jaxcouette system --out FILE)")
+    return System.from_dict(d)
+
+
+def _physics(args, where, names):
+    """(system or None, {name: value}) of the physics flags ``names`` (dest names) of a subcommand and
+    its ``--system`` file, by the one rule (:func:`jaxcouette.system.resolve`: a flag given beside the
+    system must equal its value). Without a system: the flags as given (None: not given)."""
+    from .system import resolve
+
+    system = _load_system(getattr(args, "system_file", None))
+    given = {}
+    for n in names:
+        v = getattr(args, n)
+        if isinstance(v, list):  # sweep's comma lists: one value beside a system
+            if system is not None and len(v) > 1:
+                raise CLIError(f"--{n.replace('_', '-')} takes one value with --system (a system's tracers are "
+                               "its species)")
+            v = v[0] if system is not None else v
+        given[n] = v
+    if system is None:
+        return None, given
+    return system, resolve(system, f"{PROG} {where}", **given)
+
+
+def _add_system_flag(parser):
+    parser.add_argument("--system", dest="system_file", default=None, metavar="JSON",
+                        help="the physical system (jaxcouette system --out FILE) in place of the physics flags; "
+                             "a flag given as well must equal its value")
+
 # -------------------------------------------------------------------------------- figures
 def cmd_figures(args):
     from . import figures
 
     if args.points < 10:
         raise CLIError("--points must be >= 10")
+    system = _load_system(args.system_file) or figures.SEED
     figures.make_figures(args.out, dsmc=not args.no_dsmc, particles=args.particles, steps=args.steps,
                          key=args.key, points=args.points, a_max=args.a_max,
-                         cache=args.cache or figures.CACHE_FILE, progress=True)
+                         cache=args.cache or figures.CACHE_FILE, progress=True, system=system)
     if args.save_cache:
         if args.no_dsmc:
             raise CLIError("--save-cache needs a DSMC run (drop --no-dsmc)")
@@ -90,58 +141,73 @@ def cmd_figures(args):
             pts = [{k: (float(v) if k not in ("particles", "steps", "key") else int(v))
                     for k, v in row.items()} for row in csv.DictReader(f)]
         figures.save_cache(pts, args.save_cache, dict(
-            alpha=figures.ALPHA, model="gk", particles=args.particles, steps=args.steps, key=args.key,
-            runs=[list(r) for r in figures.DSMC_RUNS]))
+            alpha=system.alpha, model=system.to_dict()["model"], system=system.to_dict(), particles=args.particles,
+            steps=args.steps, key=args.key, runs=[list(r) for r in figures.DSMC_RUNS]))
         print(f"[figures] wrote the DSMC cache {args.save_cache}")
     return 0
 
 
 # ---------------------------------------------------------------------------------- sweep
 def cmd_sweep(args):
-    imp = args.system == "impurity"
-    lists = {"alpha": args.alpha}
-    if imp:
-        if args.mass_ratio is None:
-            raise CLIError("sweep impurity needs --mass-ratio")
-        lists.update(mass_ratio=args.mass_ratio, alpha12=args.alpha12 or [None],
-                     size_ratio=args.size_ratio)
-    else:
+    imp = args.what == "impurity"
+    names = ("alpha", "model") + (("mass_ratio", "alpha12", "size_ratio") if imp else ())
+    if not imp:
         for name in ("mass_ratio", "alpha12"):
             if getattr(args, name) is not None:
                 raise CLIError(f"--{name.replace('_', '-')} applies to 'sweep impurity' only")
-    multi = [k for k, v in lists.items() if len(v) > 1]
-    if len(multi) > 1:
-        raise CLIError(f"only one parameter may take several values, got {', '.join(multi)}")
+    system, phys = _physics(args, "sweep", names)
     if args.points < 2:
         raise CLIError("--points must be >= 2")
-    scan = multi[0] if multi else None
-    combos = []
-    for v in lists[scan] if scan else [None]:
-        c = {k: vals[0] for k, vals in lists.items()}
-        if scan:
-            c[scan] = v
-        combos.append(c)
+    if system is not None:  # one combination per tracer species of the system (the gas: one)
+        if imp and not system.tracers:
+            raise CLIError("sweep impurity: the --system has no tracer species")
+        scan = "mass_ratio" if imp and system.n_tracers > 1 else None
+        systems = [system.select(j) for j in range(system.n_tracers)] if imp else [system.gas()]
+        combos = [dict(alpha=s.alpha, **({} if not imp else dict(mass_ratio=s.mass_ratio, alpha12=s.alpha12,
+                                                                  size_ratio=s.size_ratio))) for s in systems]
+        model = system.model
+    else:
+        lists = {"alpha": phys["alpha"] or [0.5]}
+        if imp:
+            if phys["mass_ratio"] is None:
+                raise CLIError("sweep impurity needs --mass-ratio (or --system)")
+            lists.update(mass_ratio=phys["mass_ratio"], alpha12=phys["alpha12"] or [None],
+                         size_ratio=phys["size_ratio"] or [1.0])
+        multi = [k for k, v in lists.items() if len(v) > 1]
+        if len(multi) > 1:
+            raise CLIError(f"only one parameter may take several values, got {', '.join(multi)}")
+        scan = multi[0] if multi else None
+        combos = []
+        for v in lists[scan] if scan else [None]:
+            c = {k: vals[0] for k, vals in lists.items()}
+            if scan:
+                c[scan] = v
+            combos.append(c)
+        from .system import System
+
+        model = phys["model"] or "gk"
+        systems = [System.of(alpha=c["alpha"], model=model, **({} if not imp else dict(
+            mass_ratio=c["mass_ratio"], alpha12=c["alpha12"], size_ratio=c["size_ratio"]))) for c in combos]
 
     from . import sweep
 
     out = pathlib.Path(args.out)
     if out.suffix.lower() != ".csv":
         out = out.with_suffix(".csv") if out.suffix else out / "sweep.csv"
-    param_cols = list(lists)
+    param_cols = list(combos[0])
     columns, info = {}, []
     t0 = time.perf_counter()
-    for i, c in enumerate(combos):
-        a, cp = sweep.shear_grid(alpha=c["alpha"], model=args.model, a_min=args.a_min, a_max=args.a_max,
-                                 points=args.points, with_threshold=False)
+    for i, (c, sysc) in enumerate(zip(combos, systems)):
+        a, cp = sweep.shear_grid(system=sysc, a_min=args.a_min, a_max=args.a_max, points=args.points,
+                                 with_threshold=False)
         label = ", ".join(f"{k} = {v:g}" for k, v in c.items() if v is not None)
-        print(f"[sweep {i + 1}/{len(combos)}] {args.system}: {label}; a_c = {float(cp.a_c):.6f}, "
+        print(f"[sweep {i + 1}/{len(combos)}] {args.what}: {label}; a_c = {float(cp.a_c):.6f}, "
               f"a_th = {float(cp.a_th):.6f}; {a.size} shear rates in [{a[0]:.6g}, {a[-1]:.6g}] ...", flush=True)
         t1 = time.perf_counter()
         block = {k: np.full_like(a, np.nan if c[k] is None else c[k]) for k in param_cols}
-        block.update(sweep.gas_table(a, alpha=c["alpha"], model=args.model))
+        block.update(sweep.gas_table(a, system=sysc))
         if imp:
-            it = sweep.impurity_table(a, alpha=c["alpha"], alpha12=c["alpha12"], mass_ratio=c["mass_ratio"],
-                                      size_ratio=c["size_ratio"], model=args.model)
+            it = sweep.impurity_table(a, system=sysc)
             block["gas_result"] = block.pop("result")
             block.update({k: it[k] for k in sweep.IMPURITY_COLUMNS})
         block["converged"] = (block["result"] == 0).astype(float)
@@ -152,9 +218,11 @@ def cmd_sweep(args):
         info.append(dict(c, z=float(cp.z), a_c=float(cp.a_c), a_th=float(cp.a_th), gamma_c=float(cp.gamma_c),
                          a_min=float(a[0]), a_max=float(a[-1])))
     columns = {k: np.concatenate(v) for k, v in columns.items()}
-    csv, side = sweep.write_table(columns, out, system=args.system, model=args.model, points=args.points,
+    extra = {} if system is None else dict(physical_system=system.to_dict(), system_file=str(args.system_file))
+    model_name = model if isinstance(model, str) else getattr(model, "name", str(model))
+    csv, side = sweep.write_table(columns, out, system=args.what, model=model_name, points=args.points,
                                   scanned=scan, parameters=info, seconds=time.perf_counter() - t0,
-                                  command=" ".join([PROG] + list(args.argv)))
+                                  command=" ".join([PROG] + list(args.argv)), **extra)
     print(f"wrote {csv} ({columns['a'].size} rows) and {side}")
     return 0
 
@@ -190,10 +258,34 @@ def cmd_fit(args):
               f"imported ({e})", file=sys.stderr)
         return 1
     params = tuple(p.strip() for p in args.params.split(",") if p.strip())
+    system, phys = _physics(args, "fit", ("alpha", "z", "model", "mass_ratio", "size_ratio", "alpha12"))
+    if system is not None:
+        if system.n_tracers > 1:
+            raise CLIError(f"fit: the --system has {system.n_tracers} tracer species; a fit takes one "
+                           "(write the system of that tracer)")
+        for name in ("mass_ratio", "size_ratio"):  # the system's value stands for a flag
+            v = phys[name]
+            if isinstance(v, np.ndarray):
+                v = float(v[0])
+            if v is not None and name in data and not np.all(data[name] == v):
+                raise CLIError(f"column '{name}' ({np.unique(data[name]).tolist()}) contradicts the system's "
+                               f"{name} = {v!r}")
+            phys[name] = v if system.tracers else None
+        if not system.tracers:
+            phys["alpha12"] = None
+        elif phys["alpha12"] is not None and not isinstance(phys["alpha12"], float):
+            phys["alpha12"] = float(np.asarray(phys["alpha12"]).ravel()[0])
+        fits_gas = "alpha" in params or "z" in params
+        if fits_gas and args.alpha12 is None and phys["alpha12"] == system.alpha:
+            phys["alpha12"] = None  # α12 = α of the system: tied to the fitted α (as without --alpha12)
+        for name in params + (("alpha", "z") if fits_gas else ()):  # fitted: not a fixed value
+            if name in phys and name != "model":
+                phys[name] = None
+    args.model = phys["model"] if system is not None else (phys["model"] or "gk")
     fdata = {k: data[k] for k in FIT_COLUMNS if k in data}
     ignored = [k for k in data if k not in FIT_COLUMNS and k not in ("mass_ratio", "size_ratio")]
-    for name in ("mass_ratio", "size_ratio"):  # scalars: flag, else a constant CSV column
-        v = getattr(args, name)
+    for name in ("mass_ratio", "size_ratio"):  # scalars: flag (or the system's), else a constant CSV column
+        v = phys[name]
         if v is None and name in data:
             u = np.unique(data[name])
             if len(u) != 1:
@@ -205,11 +297,11 @@ def cmd_fit(args):
               intervals=not args.no_intervals,
               max_ambiguity=None if args.max_ambiguity <= 0 else args.max_ambiguity)
     for name in ("alpha", "alpha12", "z"):
-        if getattr(args, name) is not None:
-            kw[name] = getattr(args, name)
+        if phys[name] is not None:
+            kw[name] = phys[name]
     print(f"[fit] {len(data['a'])} points from {args.data}, columns {', '.join(k for k in data if k not in ignored)}"
           + (f" (ignored: {', '.join(ignored)})" if ignored else "")
-          + f"; fitting {', '.join(params)} ({args.model}) ...", flush=True)
+          + f"; fitting {', '.join(params)} ({_model_name(args.model)}) ...", flush=True)
     t0 = time.perf_counter()
     res = fit_restitution(fdata, **kw)
     print(f"[fit] done in {time.perf_counter() - t0:.2f} s: {'converged' if res.converged else 'NOT converged'} "
@@ -228,14 +320,20 @@ def cmd_fit(args):
         out = pathlib.Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         est = _jsonable(res)
-        meta = dict(data=str(args.data), params=list(params), model=args.model,
+        meta = dict(data=str(args.data), params=list(params), model=_model_name(args.model),
                     mass_ratio=fdata.get("mass_ratio"), size_ratio=fdata.get("size_ratio"),
-                    alpha=args.alpha, alpha12=args.alpha12, z=args.z, errors_in_a=args.errors_in_a,
+                    alpha=kw.get("alpha"), alpha12=kw.get("alpha12"), z=kw.get("z"), errors_in_a=args.errors_in_a,
                     result=est, **_versions())
+        if system is not None:
+            meta.update(system=system.to_dict(), system_file=str(args.system_file))
         out.write_text(json.dumps(meta, indent=2))
         png = plot_fit(res, fdata, out.with_name(out.stem + "_residuals.png"), title=pathlib.Path(args.data).name)
         print(f"wrote {out} and {png}")
     return 0
+
+
+def _model_name(model):
+    return model if isinstance(model, str) else getattr(model, "name", str(model))
 
 
 def _checkpoint_every(text):
@@ -274,9 +372,10 @@ def cmd_simulate(args):
                         params=res.params.to_dict(), steps=res.steps)
     else:
         both_walls = args.wall_velocity_lower is not None and args.wall_velocity_upper is not None
-        if args.alpha is None or (args.wall_speed is None and not both_walls):
-            raise CLIError("simulate needs --alpha and --wall-speed (or both --wall-velocity-lower and "
-                           "--wall-velocity-upper; or --resume CHECKPOINT)")
+        system, phys = _physics(args, "simulate", ("alpha", "model", "mass_ratio", "size_ratio", "alpha12"))
+        if phys["alpha"] is None or (args.wall_speed is None and not both_walls):
+            raise CLIError("simulate needs --alpha (or --system) and --wall-speed (or both --wall-velocity-lower "
+                           "and --wall-velocity-upper; or --resume CHECKPOINT)")
         length = args.length
         if args.l_sim is not None:
             if length is not None:
@@ -298,24 +397,31 @@ def cmd_simulate(args):
                           f"T_upper = {float(w['wall_temperature_upper']):g}")
         elif float(w["wall_temperature_lower"]) != 1.0:
             wall_text += f", T_w = {float(w['wall_temperature_lower']):g}"
-        print(f"[simulate] Couette DSMC ({kind}): alpha = {args.alpha:g}, {wall_text}, "
+        mu = phys["mass_ratio"]
+        if system is None:
+            phys.update(model=phys["model"] or "gk", size_ratio=1.0 if phys["size_ratio"] is None else phys["size_ratio"])
+        print(f"[simulate] Couette DSMC ({kind}): alpha = {phys['alpha']:g}, {wall_text}, "
               f"length = {length:.4g} ({length / dsmc.MEAN_FREE_PATH:.4g} mean free paths), "
               f"{args.particles} particles, {args.steps} steps, {args.precision}"
-              + (f", impurity mu = {args.mass_ratio:g}" if args.mass_ratio is not None else "") + " ...",
-              flush=True)
-        m, res = dsmc.run_couette(alpha=args.alpha, length=length,
+              + ("" if mu is None else ", impurity mu = " + ", ".join(f"{v:g}" for v in np.atleast_1d(mu)))
+              + " ...", flush=True)
+        physics = dict(system=system) if system is not None else dict(
+            alpha=phys["alpha"], mass_ratio=mu, size_ratio=phys["size_ratio"], alpha12=phys["alpha12"],
+            model=phys["model"])
+        m, res = dsmc.run_couette(length=length,
                                   particles=args.particles, steps=args.steps, key=args.key,
-                                  mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
-                                  alpha12=args.alpha12, model=args.model, precision=args.precision,
+                                  **physics, precision=args.precision,
                                   checkpoint=args.checkpoint, checkpoint_every_steps=args.checkpoint_every_steps,
                                   checkpoint_every_seconds=args.checkpoint_every_seconds,
                                   checkpoint_every=args.checkpoint_every,
                                   progress=True, return_result=True, collisions=args.collisions, **walls)
-        settings = dict(alpha=args.alpha, **walls, length=length,
+        settings = dict(alpha=phys["alpha"], **walls, length=length,
                         mean_free_paths=length / dsmc.MEAN_FREE_PATH, particles=args.particles, steps=args.steps,
-                        key=args.key, mass_ratio=args.mass_ratio, size_ratio=args.size_ratio,
-                        alpha12=args.alpha12, model=args.model, precision=args.precision,
+                        key=args.key, mass_ratio=mu, size_ratio=phys["size_ratio"],
+                        alpha12=phys["alpha12"], model=_model_name(phys["model"]), precision=args.precision,
                         collisions=args.collisions, command=" ".join([PROG] + list(args.argv)))
+        if system is not None:
+            settings.update(system=system.to_dict(), system_file=str(args.system_file))
     _print_measurement(m)
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -338,16 +444,42 @@ def cmd_compare(args):
         if len(ls) != len(uw):
             raise CLIError(f"--l-sim needs one value or one per wall speed ({len(uw)}), got {len(ls)}")
         runs = tuple(zip(uw, ls))
-    print(f"[compare] hard spheres vs kinetic model: alpha = alpha12 = {args.alpha:g}, omega = 1, "
-          f"mu = 2, 0.5; runs (U_w, L_sim) = {list(runs)}; {args.particles} particles/species, "
-          f"{args.steps} steps ...", flush=True)
+    system = _load_system(args.system_file)
+    if system is None:
+        what = f"alpha = alpha12 = {0.5 if args.alpha is None else args.alpha:g}, omega = 1, mu = 2, 0.5"
+    else:
+        what = f"the system of {args.system_file} (alpha = {system.alpha:g}, mu = " + ", ".join(
+            f"{t.mass_ratio:g}" for t in system.tracers) + ")"
+    print(f"[compare] hard spheres vs kinetic model: {what}; runs (U_w, L_sim) = {list(runs)}; "
+          f"{args.particles} particles/species, {args.steps} steps ...", flush=True)
     r = compare_hard_spheres(out=args.out, alpha=args.alpha, runs=runs, particles=args.particles,
                              steps=args.steps, key=args.key, kinetic_model=not args.no_kinetic_model,
-                             figures=not args.no_figures, progress=True)
+                             figures=not args.no_figures, progress=True, system=system)
     for name, s in r.summary.items():
         print(f"{name:26s} " + "  ".join(f"{k}: {v['mean_rel_diff'] * 100:.1f}%" for k, v in s.items()))
     for p in r.paths:
         print(f"wrote {p}")
+    return 0
+
+
+def cmd_system(args):
+    """Write a System (``System.to_dict``'s JSON) for ``--system`` of the other subcommands."""
+    from .system import System
+
+    if (args.alpha is None) == (args.z is None):
+        raise CLIError("system needs exactly one of --alpha (restitution in (0, 1]) or --z (= zeta/nu >= 0)")
+    one = lambda v: None if v is None else (v[0] if len(v) == 1 else tuple(v))  # noqa: E731
+    s = System.of(alpha=args.alpha, z=args.z, model=args.model, mass_ratio=one(args.mass_ratio),
+                  size_ratio=one(args.size_ratio) if args.size_ratio is not None else 1.0,
+                  alpha12=one(args.alpha12))
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(s.to_dict(), indent=2))
+    tr = "; ".join(f"tracer mu = {t.mass_ratio:g}, omega = {t.size_ratio:g}, alpha12 = {t.alpha12:g}"
+                   for t in s.tracers) or "no tracers"
+    gas = f"alpha = {s.alpha:g}" if s.alpha is not None else f"z = {s.z:g}"
+    print(f"[system] {gas}, model {_model_name(s.model)}, z = {s.z_value:.6g}; {tr}")
+    print(f"wrote {out}")
     return 0
 
 
@@ -372,18 +504,20 @@ def build_parser():
     f.add_argument("--a-max", type=float, default=1.8, help="largest shear rate a of the theory lines")
     f.add_argument("--cache", default=None, help="cached DSMC JSON to use with --no-dsmc")
     f.add_argument("--save-cache", default=None, metavar="JSON", help="also store the DSMC points here")
+    _add_system_flag(f)
     f.set_defaults(func=cmd_figures)
 
     s = sub.add_parser("sweep", help="theory over a grid of shear rates a",
                        description="Exact bulk theory (gas: gamma, rheology, heat flux; impurity: chi and its "
                                    "rheology) on a grid of reduced shear rates a, as CSV + JSON sidecar.")
-    s.add_argument("system", choices=["gas", "impurity"])
-    s.add_argument("--alpha", type=_floats, default=[0.5], help="restitution α (or a comma list)")
+    s.add_argument("what", choices=["gas", "impurity"], metavar="{gas,impurity}")
+    s.add_argument("--alpha", type=_floats, default=None, help="restitution α (default 0.5; or a comma list)")
     s.add_argument("--mass-ratio", type=_floats, default=None, help="impurity μ = m1/m2 (or a list)")
     s.add_argument("--alpha12", type=_floats, default=None, help="impurity α12 (default α; or a list)")
-    s.add_argument("--size-ratio", type=_floats, default=[1.0], help="impurity ω = d1/d2 (or a list)")
-    s.add_argument("--model", default="gk", choices=["gk", "viscosity"],
+    s.add_argument("--size-ratio", type=_floats, default=None, help="impurity ω = d1/d2 (default 1; or a list)")
+    s.add_argument("--model", default=None, choices=["gk", "viscosity"],
                    help="collision-frequency preset (docs/theory.md §2; default gk)")
+    _add_system_flag(s)
     s.add_argument("--a-min", type=float, default=None, help="smallest a (default: just above a_c)")
     s.add_argument("--a-max", type=float, default=2.0, help="largest a (default 2)")
     s.add_argument("--points", type=int, default=200, help="number of shear rates (default 200)")
@@ -396,7 +530,7 @@ def build_parser():
     t.add_argument("--params", default="alpha",
                    help="comma-separated parameters to fit from alpha, alpha12, mass_ratio, size_ratio, z "
                         "(default alpha; gas data determine z only)")
-    t.add_argument("--model", default="gk", choices=["gk", "viscosity"],
+    t.add_argument("--model", default=None, choices=["gk", "viscosity"],
                    help="collision-frequency preset of the theory fitted (default gk)")
     t.add_argument("--mass-ratio", type=float, default=None, help="impurity μ (for χ data)")
     t.add_argument("--size-ratio", type=float, default=None, help="impurity ω (for χ data)")
@@ -411,6 +545,7 @@ def build_parser():
                    help="refuse γ < 0 points whose ambiguity exceeds this (<= 0: never refuse)")
     t.add_argument("--out", default=None,
                    help="write the estimates to this JSON, and the residual plot beside it (<stem>_residuals.png)")
+    _add_system_flag(t)
     t.set_defaults(func=cmd_fit)
 
     m = sub.add_parser("simulate", help="one Couette DSMC run: kinetic model or inelastic hard spheres",
@@ -441,9 +576,10 @@ def build_parser():
     m.add_argument("--steps", type=_positive_int, default=8000, help="steps (the first 3/8 are the transient)")
     m.add_argument("--mass-ratio", type=float, default=None,
                    help="impurity μ = m1/m2 (one tracer, scalar results; no impurity if omitted)")
-    m.add_argument("--size-ratio", type=float, default=1.0, help="impurity ω = d1/d2")
+    m.add_argument("--size-ratio", type=float, default=None, help="impurity ω = d1/d2 (default 1)")
     m.add_argument("--alpha12", type=float, default=None, help="impurity–gas restitution α12 (default α)")
-    m.add_argument("--model", default="gk", choices=["gk", "viscosity"], help="collision-frequency preset")
+    m.add_argument("--model", default=None, choices=["gk", "viscosity"], help="collision-frequency preset (default gk)")
+    _add_system_flag(m)
     m.add_argument("--key", type=int, default=0, help="random seed (same seed, same bits)")
     m.add_argument("--precision", default="float64", choices=["float64", "float32"],
                    help="particle state precision (cell sums stay float64)")
@@ -468,7 +604,7 @@ def build_parser():
                                    "the measured a (seed parameters, tracers mu = 2 and 0.5), as CSV + JSON "
                                    "+ figures in --out.")
     c.add_argument("--out", required=True, help="output directory")
-    c.add_argument("--alpha", type=float, default=0.5, help="alpha = alpha12 (seed: 0.5)")
+    c.add_argument("--alpha", type=float, default=None, help="alpha = alpha12 (default: the seed's 0.5)")
     c.add_argument("--wall-speeds", type=_floats, default=None, help="U_w list (default 7,12,20,30,45)")
     c.add_argument("--l-sim", type=_floats, default=None,
                    help="plate separations L in simulation units (λ/√2), a list or one value")
@@ -477,7 +613,22 @@ def build_parser():
     c.add_argument("--key", type=int, default=0, help="random seed")
     c.add_argument("--no-kinetic-model", action="store_true", help="skip the kinetic-model DSMC")
     c.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+    _add_system_flag(c)
     c.set_defaults(func=cmd_compare)
+
+    y = sub.add_parser("system", help="write a physical system as JSON (for --system FILE)",
+                       description="The physical system (gas alpha or z, model; tracer species mu, omega, alpha12) "
+                                   "as System.to_dict's JSON, for --system FILE of sweep, simulate, compare, "
+                                   "figures and fit.")
+    y.add_argument("--alpha", type=float, default=None, help="gas restitution α in (0, 1]")
+    y.add_argument("--z", type=float, default=None, help="z = ζ/ν >= 0 instead of α (gas only)")
+    y.add_argument("--model", default="gk", choices=["gk", "viscosity"], help="collision-frequency preset")
+    y.add_argument("--mass-ratio", type=_floats, default=None,
+                   help="tracer μ = m1/m2: one number (one tracer, scalar results) or a comma list (species)")
+    y.add_argument("--size-ratio", type=_floats, default=None, help="tracer ω = d1/d2 (one, or one per species)")
+    y.add_argument("--alpha12", type=_floats, default=None, help="tracer α12 (default α; one, or one per species)")
+    y.add_argument("--out", required=True, help="JSON path")
+    y.set_defaults(func=cmd_system)
     return p
 
 
@@ -495,7 +646,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, system); see 'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)

@@ -113,8 +113,9 @@ def _plot(out, theory, rows, mass_ratios):
                     ax.plot(th["a2"], th[col], ls, color=c, lw=1.3,
                             label=f"theory {preset}" + (f", μ={mu:g}" if kk in _IMP else "") if kk == keys[0] else None)
             ax.axvline(th["a_th"] ** 2, color=c, ls=":", lw=0.8)
+        bgk_red = next((r["reduction"] for r in rows if r["operator"] == "bgk"), "gk")
         for r_op, r_red, marker in (("hard_spheres", "gk", "o"), ("hard_spheres", "viscosity", "s"),
-                                    ("bgk", "gk", "^")):
+                                    ("bgk", bgk_red, "^")):
             keys = [key] if name != "2a" else ["eta1", "N1"]
             for kk in keys:
                 for j, mu in enumerate(mass_ratios):
@@ -130,7 +131,7 @@ def _plot(out, theory, rows, mass_ratios):
                                 yerr=[r[kk + "_err"] for r in sel], fmt=marker, color=c, mfc=c if filled else "white",
                                 ms=5, capsize=2, lw=0.8,
                                 label=(("hard spheres, " + r_red + " reduction") if r_op == "hard_spheres"
-                                       else "DSMC kinetic model (gk)") if kk == keys[0] and j == 0 else None)
+                                       else f"DSMC kinetic model ({bgk_red})") if kk == keys[0] and j == 0 else None)
         ax.set_xlabel("a²")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -159,19 +160,22 @@ def _plot(out, theory, rows, mass_ratios):
     return paths
 
 
-def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE_RUNS,
+def compare_hard_spheres(*, out, alpha=None, mass_ratios=None, runs=COMPARE_RUNS,
                          particles=10_000, steps=8000, key=0, kinetic_model=True, points=160,
-                         a_max=1.8, figures=True, progress=True, devices=None) -> ComparisonResult:
+                         a_max=1.8, figures=True, progress=True, devices=None, system=None) -> ComparisonResult:
     r"""Hard-sphere Couette DSMC vs the kinetic model (theory of both presets and BGK DSMC).
 
     Args:
         out: output directory (created).
         alpha: α = α12 (seed: 0.5); ω = 1.
-        mass_ratios: tracer mass ratios μ (tracers share the gas of each member).
+        mass_ratios: tracer mass ratios μ (seed: 2, 0.5; tracers share the gas of each member).
+        system: a :class:`~jaxcouette.System` in place of ``alpha`` and ``mass_ratios`` (its α,
+            tracer species with their α12 and ω; its model, a preset, is the kinetic-model DSMC's;
+            keywords given as well must equal its values). Default: the seed's.
         runs: (U_w, L_sim) per ensemble member, simulation units (see the module docstring).
         particles: particles per species; steps: steps per run (3/8 transient).
         key: PRNG seed (the same for both operators).
-        kinetic_model: also run the kinetic-model DSMC ("gk" preset).
+        kinetic_model: also run the kinetic-model DSMC (the system's preset, default "gk").
         points, a_max: theory grid (extended to 1.05 × the largest measured a of each reduction).
         figures: write the PNG figures (needs matplotlib).
         progress, devices: as in :func:`jaxcouette.dsmc.simulate`.
@@ -183,14 +187,25 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
     from ._validate import scalar
     from .figures import theory_curves
     from .metadata import run_metadata
+    from .system import System, resolve
 
-    scalar("alpha", alpha, 0.0, 1.0, lo_open=True)
+    if system is None:
+        alpha = 0.5 if alpha is None else scalar("alpha", alpha, 0.0, 1.0, lo_open=True)
+        system = System.of(alpha=alpha, alpha12=alpha, mass_ratio=tuple(
+            float(m) for m in ((2.0, 0.5) if mass_ratios is None else mass_ratios)))
+    else:
+        resolve(system, "compare_hard_spheres", require=("alpha", "tracers"), alpha=alpha,
+                mass_ratio=None if mass_ratios is None else tuple(float(m) for m in mass_ratios))
+    if system.model not in ("gk", "viscosity"):
+        raise ValueError(f"compare_hard_spheres: the system's model must be a preset ('gk' or 'viscosity'), got "
+                         f"{system.model!r}")
+    system = dataclasses.replace(system, scalar_tracer=False)  # one result column per tracer species
+    alpha, mass_ratios = system.alpha, tuple(t.mass_ratio for t in system.tracers)
     scalar("particles", particles, 2, integer=True)
     scalar("steps", steps, 1, integer=True)
     runs = tuple((float(u), float(L)) for u, L in runs)
     if not runs:
         raise ValueError("runs must hold at least one (wall_speed, L_sim) pair")
-    mass_ratios = tuple(float(m) for m in mass_ratios)
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     uw = [u for u, _ in runs]
@@ -200,12 +215,12 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
     ops = ("hard_spheres", "bgk") if kinetic_model else ("hard_spheres",)
     for op in ops:
         t = time.perf_counter()
-        m, res = dsmc.run_couette(alpha=alpha, alpha12=alpha, wall_speed=uw, length=length,
-                                  particles=particles, steps=steps, key=key, mass_ratio=mass_ratios,
-                                  model="gk", collisions=op, progress=progress, devices=devices,
-                                  return_result=True)
+        red = "gk" if op == "hard_spheres" else system.model
+        m, res = dsmc.run_couette(system=dataclasses.replace(system, model=red), wall_speed=uw, length=length,
+                                  particles=particles, steps=steps, key=key, collisions=op, progress=progress,
+                                  devices=devices, return_result=True)
         timings[op] = time.perf_counter() - t
-        rows += _rows(m, dsmc.compare_with_theory(m), operator=op, reduction="gk", runs=runs,
+        rows += _rows(m, dsmc.compare_with_theory(m), operator=op, reduction=red, runs=runs,
                       mass_ratios=mass_ratios)
         if op == "hard_spheres":  # the same trajectory, reduced with the viscosity preset's ν2
             rv = dataclasses.replace(res, scene=dataclasses.replace(res.scene, model="viscosity"))
@@ -216,7 +231,7 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
     for p in ("gk", "viscosity"):  # the lines cover every measured a of that reduction
         a_meas = [r["a"] for r in rows if r["reduction"] == p and np.isfinite(r["a"])]
         top = max([a_max] + [1.05 * a for a in a_meas])
-        theory[p] = theory_curves(alpha=alpha, model=p, mass_ratios=mass_ratios, points=points, a_max=top)
+        theory[p] = theory_curves(system=dataclasses.replace(system, model=p), points=points, a_max=top)
     paths = []
     with open(out / "comparison.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -231,7 +246,9 @@ def compare_hard_spheres(*, out, alpha=0.5, mass_ratios=(2.0, 0.5), runs=COMPARE
             w.writerows(np.column_stack([th[k] for k in cols]).tolist())
         paths.append(out / f"theory_{p}.csv")
     summary = _summary(rows)
-    settings = dict(alpha=alpha, alpha12=alpha, size_ratio=1.0, mass_ratios=list(mass_ratios),
+    one = lambda k: (lambda v: v[0] if len(set(v)) == 1 else v)([getattr(t, k) for t in system.tracers])  # noqa: E731
+    settings = dict(alpha=alpha, alpha12=one("alpha12"), size_ratio=one("size_ratio"), mass_ratios=list(mass_ratios),
+                    system=system.to_dict(),
                     runs=[list(r) for r in runs], particles=particles, steps=steps, key=key,
                     operators=list(ops), seconds=timings, total_seconds=time.perf_counter() - t0)
     with open(out / "comparison.json", "w") as f:

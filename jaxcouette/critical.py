@@ -38,6 +38,7 @@ from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result
 from .roots import newton_bisect
+from .system import resolve
 from .trace import a2_of_gamma, slope_at_threshold, threshold_a2
 
 __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_point", "critical_core",
@@ -188,38 +189,43 @@ def critical_for(z, rule):
 
 
 # ----------------------------------------------------------------------------- public
-def threshold_shear(*, alpha=None, z=None, model="gk"):
+def threshold_shear(*, alpha=None, z=None, model=None, system=None):
     r"""Threshold shear rate :math:`a_{th} = [\tfrac32 z (1+z)^2]^{1/2}` (γ = 0, uniform shear flow).
 
     Args:
         alpha: restitution coefficient in (0, 1] (converted by ``model``), or
         z: ζ/ν >= 0 directly (exactly one of the two).
-        model: ``"gk"``, ``"viscosity"`` or a model object.
+        model: ``"gk"`` (default), ``"viscosity"`` or a model object.
+        system: a :class:`~jaxcouette.System` in place of the three (keywords given as well must
+            equal its values; :func:`jaxcouette.system.resolve`).
 
     Returns:
         Array of the shape of alpha/z; NaN for invalid values under ``jit``.
     """
+    alpha, z, model = resolve(system, "threshold_shear", alpha=alpha, z=z, model=model).values()
     zz = resolve_z(alpha, z, model, check=is_concrete(alpha, z))
     return jnp.sqrt(threshold_a2(zz))
 
 
-def threshold_slope(*, alpha=None, z=None, model="gk", rule="default"):
+def threshold_slope(*, alpha=None, z=None, model=None, rule="default", system=None):
     r""":math:`S_{th} = d(a^2)/d\gamma` at γ = 0 (= 5 at z = 0; docs/theory.md §5.3); arguments as
     :func:`threshold_shear`, ``rule`` the quadrature level."""
+    alpha, z, model = resolve(system, "threshold_slope", alpha=alpha, z=z, model=model).values()
     cache.configure()
     zz = resolve_z(alpha, z, model, check=is_concrete(alpha, z))
     return slope_at_threshold(zz, get_rule(rule))
 
 
-def critical_point(*, alpha=None, z=None, model="gk", rule="default"):
+def critical_point(*, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Threshold and critical point of the principal-value branch (docs/theory.md §6) as a
     :class:`CriticalPoint`.
 
     :math:`\gamma_c` is the first local minimum of :math:`a^2(\gamma)` for γ < 0; if :math:`a^2`
     reaches zero first (z < z* ≈ 0.0721), :math:`\gamma_c = \gamma_0` (the zero) and :math:`a_c = 0`.
     For z = 0 there is no γ < 0 branch: (0, 0). ``gamma_c`` and ``a_c`` are differentiable in
-    alpha/z (implicit rules of the module docstring). Arguments as :func:`threshold_shear`.
+    alpha/z (implicit rules of the module docstring). Arguments (``system`` too) as :func:`threshold_shear`.
     """
+    alpha, z, model = resolve(system, "critical_point", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(alpha, z)
     zz = resolve_z(alpha, z, model, check=concrete)

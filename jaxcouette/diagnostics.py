@@ -18,6 +18,7 @@ from .gas import gamma_bracket
 from .models import resolve_z
 from .quadrature import get_rule
 from .roots import newton_bisect
+from .system import resolve
 
 __all__ = ["GammaIterations", "gamma_iterations"]
 
@@ -35,10 +36,11 @@ class GammaIterations(NamedTuple):
     residual: jax.Array
 
 
-def gamma_iterations(a, *, alpha=None, z=None, model="gk", rule="default"):
+def gamma_iterations(a, *, alpha=None, z=None, model=None, rule="default", system=None):
     """γ(a) by the same bracket, start and stopping rules as :func:`jaxcouette.solve_gas`,
     returning the iteration count of every point (one program for the whole batch, no blocking).
-    ``a`` must lie at or above a_c; arguments as :func:`~jaxcouette.solve_gas`."""
+    ``a`` must lie at or above a_c; arguments (``system`` too) as :func:`~jaxcouette.solve_gas`."""
+    alpha, z, model = resolve(system, "gamma_iterations", alpha=alpha, z=z, model=model).values()
     cache.configure()
     check_real("a", a, 0.0, None)
     zz = resolve_z(alpha, z, model, check=is_concrete(a, alpha, z))

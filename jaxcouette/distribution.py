@@ -100,6 +100,7 @@ from .gas import solve_gas
 from .impurity import solve_impurity
 from .quadrature import get_rule
 from .special import erfcx, sigma_kernel
+from .system import resolve, with_species_axis
 
 __all__ = ["velocity_marginal", "velocity_distribution", "velocity_density", "plane_marginal", "tail_constant",
            "negative_gamma_tails", "NegativeGammaTails", "BulkState", "bulk_state"]
@@ -299,11 +300,16 @@ def _lift(x, ref):
     return jnp.asarray(x, dtype=float) + zero
 
 
-def bulk_state(*, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0, alpha12=None,
-               rule="default", like=None):
+def bulk_state(*, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None, alpha12=None,
+               rule="default", like=None, system=None):
     """:class:`BulkState` of the gas (``mass_ratio=None``) or of the impurity, from :func:`solve_gas`
     or :func:`solve_impurity` (γ, and for the impurity ã = a/β, z̃ = z₁/β, γ̃ = τγ/(μβ²), χ, τ).
-    ``like``: the velocity argument; when it is traced, so are the solves."""
+    ``like``: the velocity argument; when it is traced, so are the solves. ``system``: a
+    :class:`~jaxcouette.System` in place of the keywords (with tracers: the impurity's state;
+    the caller puts the species on a trailing axis, :func:`jaxcouette.system.with_species_axis`)."""
+    kw = resolve(system, "the distribution", alpha=alpha, z=z, model=model, mass_ratio=mass_ratio,
+                 size_ratio=size_ratio, alpha12=alpha12)
+    alpha, z, model, mass_ratio, size_ratio, alpha12 = kw.values()
     if like is not None and not is_concrete(like):
         a = _lift(a, like)
     if mass_ratio is None:
@@ -358,8 +364,8 @@ def _n_split(rule):
 
 
 # ----------------------------------------------------------------------------- public
-def velocity_marginal(c, *, component, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0,
-                      alpha12=None, rule="default"):
+def velocity_marginal(c, *, component, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None,
+                      alpha12=None, rule="default", system=None):
     r"""Marginal distribution φ_i(c) of one component of the peculiar velocity at the plane of extremal
     temperature, c = V_i/(T/m)^{1/2}, normalised to ∫φ dc = 1.
 
@@ -372,6 +378,10 @@ def velocity_marginal(c, *, component, a, alpha=None, z=None, model="gk", mass_r
             reduced by its own thermal speed (T₁/m₁)^{1/2}.
         rule: quadrature level of the w-integrals (``"fast"``, ``"default"``, ``"precise"``, a node count
             or a rule object).
+        system: a :class:`~jaxcouette.System` in place of ``alpha``/``z``, ``model`` and the impurity
+            keywords (keywords given as well must equal its values). A system with tracers gives the
+            tracer's distribution (several tracers: a trailing species axis, ``c.shape + (n_tracers,)``);
+            ``system.gas()`` the gas's.
 
     Returns:
         Array of the broadcast shape. Accuracy (``"default"``, |c| <= 5; measured against independent
@@ -386,8 +396,9 @@ def velocity_marginal(c, *, component, a, alpha=None, z=None, model="gk", mass_r
     """
     choice("component", component, ("x", "y", "z"))
     r = _common(("c",), (c,), None, rule)
+    c, a = with_species_axis(system, c, a)
     st = bulk_state(a=a, alpha=alpha, z=z, model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                    alpha12=alpha12, rule=r, like=c)
+                    alpha12=alpha12, rule=r, like=c, system=system)
     return _dispatch(_marginal_jit, (c,) + tuple(st[:4]), (component, r))
 
 
@@ -461,19 +472,21 @@ def _marginal_plane(c, theta, a, z, gamma, rule, n_tau):
     return jnp.sum(dw * jnp.exp(-w) * g, axis=-1) + ws[0][..., 0] * g0
 
 
-def plane_marginal(c, *, angle, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0, alpha12=None,
-                   rule="default"):
+def plane_marginal(c, *, angle, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None, alpha12=None,
+                   rule="default", system=None):
     r"""Marginal φ_θ(c) of c_θ = cos θ c_x + sin θ c_y, the velocity component along the direction at angle θ
     (radians, |θ| < π/2, from the flow direction towards the gradient direction) in the shear plane, at the
     plane of extremal temperature; normalised to 1. Its second moment is
     cos²θ P_xx/p + sin 2θ P_xy/p + sin²θ P_yy/p (θ = ±π/4 give P_xy), and the tilt of the distribution
     shows in how it depends on θ. Same integral as :func:`velocity_marginal` ``"x"`` (θ = 0) with
     λ(w) = sin θ − aw cos θ; the outer w-integral is split where the support edge of c_θ given w passes c
-    (up to three such w). Arguments and accuracy as :func:`velocity_marginal`; about 2× its cost for "x"."""
+    (up to three such w). Arguments (``system`` too) and accuracy as :func:`velocity_marginal`; about 2× its
+    cost for "x"."""
     check_real("angle", angle, -math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
     r = _common(("c",), (c,), None, rule)
+    c, a, angle = with_species_axis(system, c, a, angle)
     st = bulk_state(a=a, alpha=alpha, z=z, model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                    alpha12=alpha12, rule=r, like=c)
+                    alpha12=alpha12, rule=r, like=c, system=system)
     return _dispatch(_plane_jit, (c,) + tuple(st[:4]) + (angle,), (r,))
 
 
@@ -514,8 +527,8 @@ def _split(c, n, name):
     return [c[..., i] for i in range(n)]
 
 
-def velocity_distribution(c, *, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0,
-                          alpha12=None, position=None, rule="default"):
+def velocity_distribution(c, *, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None,
+                          alpha12=None, position=None, rule="default", system=None):
     r"""Joint density φ_xy(c_x, c_y) of the shear-plane components (c_z integrated out), normalised to 1.
 
     .. math::
@@ -530,15 +543,16 @@ def velocity_distribution(c, *, a, alpha=None, z=None, model="gk", mass_ratio=No
             units of the central thermal speed (T0/m₂)^{1/2}; |position| < γ^{-1/2} for γ > 0. c is then
             reduced by the local thermal speed and D = 1 + 2γŝ r c_y − γ r² c_y²,
             ŝ = position/(1 − γ position²)^{1/2}. Default: the centre.
-        Others as :func:`velocity_marginal`.
+        Others (``system`` too; several tracers: shape ``(..., n_tracers)``) as :func:`velocity_marginal`.
 
     The shear shows as the tilt: each w-component is a Gaussian elongated along c_x = −aw c_y.
     Accuracy ≲ 1e-12 relative (one w-integral on the logistic map to the cut).
     """
     r = _common((), (), None, rule)
     cx, cy = _split(c, 2, "c")
+    cx, cy, a, position = with_species_axis(system, cx, cy, a, position)
     st = bulk_state(a=a, alpha=alpha, z=z, model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                    alpha12=alpha12, rule=r, like=c)
+                    alpha12=alpha12, rule=r, like=c, system=system)
     pos = _check_position(position, st)
     return _dispatch(_joint_jit, (cx, cy, 0.0) + tuple(st) + (pos,), (2, r))
 
@@ -557,8 +571,8 @@ def _joint_core(cx, cy, cz, a, z, g, k, ps, pos, dim, rule):
 _joint_jit = jax.jit(_joint_core, static_argnums=(9, 10))
 
 
-def velocity_density(c, *, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0,
-                     alpha12=None, position=None, rule="default"):
+def velocity_density(c, *, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None,
+                     alpha12=None, position=None, rule="default", system=None):
     r"""The full reduced distribution φ(c) = g (T/m)^{3/2}/n, normalised to ∫φ d³c = 1 (module docstring):
 
     .. math::
@@ -569,12 +583,13 @@ def velocity_density(c, *, a, alpha=None, z=None, model="gk", mass_ratio=None, s
     ``c``: shape ``(..., 3)`` (c_x, c_y, c_z); ``position`` as in :func:`velocity_distribution` (away from the
     centre the odd moments carry the heat flux, q_y/(p (T/m)^{1/2}) = γŝQ_y). φ(0) = inf for z >= 2/3 (the
     drag piles particles up at V = 0 faster than the relaxation removes them; "viscosity" at α <= 0.2).
-    Accuracy ≲ 1e-12 relative.
+    Accuracy ≲ 1e-12 relative. Other arguments (``system`` too) as :func:`velocity_distribution`.
     """
     r = _common((), (), None, rule)
     cx, cy, cz = _split(c, 3, "c")
+    cx, cy, cz, a, position = with_species_axis(system, cx, cy, cz, a, position)
     st = bulk_state(a=a, alpha=alpha, z=z, model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                    alpha12=alpha12, rule=r, like=c)
+                    alpha12=alpha12, rule=r, like=c, system=system)
     pos = _check_position(position, st)
     return _dispatch(_joint_jit, (cx, cy, cz) + tuple(st) + (pos,), (3, r))
 
@@ -604,19 +619,20 @@ class NegativeGammaTails(NamedTuple):
     Az: jax.Array
 
 
-def negative_gamma_tails(*, a, alpha=None, z=None, model="gk", mass_ratio=None, size_ratio=1.0, alpha12=None,
-                         rule="default"):
+def negative_gamma_tails(*, a, alpha=None, z=None, model=None, mass_ratio=None, size_ratio=None, alpha12=None,
+                         rule="default", system=None):
     r""":class:`NegativeGammaTails` at a state of the γ < 0 branch (zeros for γ >= 0).
 
     With θ̃ = (2|γ|)^{-1/2}/σ(w) (the mapped γ̃, z̃, ã for the impurity):
     Im(P_zz/p) = ∫e^{-(1+z)w} √π θ̃ e^{-θ̃²} dw (= :func:`~jaxcouette.ffunctions.pv_imaginary_part`),
     Im(P_yy/p) = ∫e^{-(1+z)w} 2√π θ̃³ e^{-θ̃²} dw, Im(P_xx/p) = Im(P_zz/p) + a² ∫e^{-(1+z)w} w² 2√π θ̃³ e^{-θ̃²} dw,
     and A_i = Im(P_ii/p)/(π (1 − δ) scale²), scale = (χ/τ)^{1/2} for the impurity (its c is c̃/scale), 1 for the
-    gas. δ = ∫e^{-w} erfc(θ̃) dw. Arguments as :func:`velocity_marginal`."""
+    gas. δ = ∫e^{-w} erfc(θ̃) dw. Arguments (``system`` too) as :func:`velocity_marginal`."""
     r = get_rule(rule)
     cache.configure()
+    a = with_species_axis(system, a)
     st = bulk_state(a=a, alpha=alpha, z=z, model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
-                    alpha12=alpha12, rule=r)
+                    alpha12=alpha12, rule=r, system=system)
     x_np, W_np = r.nodes()
     zz = st.z[..., None]
     b = 1.0 + zz

@@ -8,6 +8,11 @@ blue), a_th and a_c marked; DSMC symbols with jackknife error bars, either from 
 (:func:`run_dsmc_points`) or from the cached data set shipped in ``jaxcouette/data/dsmc_cache.json``
 (:func:`load_cached_points`).  Used by ``jaxcouette figures`` (:mod:`jaxcouette.cli`).
 
+Every function takes ``system=`` (a :class:`~jaxcouette.System`: α, model, tracer species;
+default :data:`SEED`, the seed paper's) — ``jaxcouette figures --system s.json`` draws the same
+figures for another system (the mass ratios of its tracers in place of 2 and 0.5). The theory comes
+from :func:`jaxcouette.theory_at`; the matplotlib helpers from :mod:`jaxcouette.plotting`.
+
 Float64 must be enabled by the caller (the CLI does it).
 """
 from __future__ import annotations
@@ -19,8 +24,13 @@ import time
 
 import numpy as np
 
+from .plotting import branch_plot, data_points, mark_thresholds, new_figure
+from .system import System
+
 ALPHA = 0.5
 MASS_RATIOS = (2.0, 0.5)
+#: The seed paper's system: α = α12 = 0.5, ω = 1, tracers μ = 2 and 0.5, the "gk" preset.
+SEED = System.of(alpha=ALPHA, mass_ratio=MASS_RATIOS)
 # (U_w, L_sim) of the DSMC runs: docs/theory.md §9.5 runs D (γ < 0), A2 (near a_th), B2 (γ > 0)
 # (U_w, L_sim): measured a = 0.64, 0.83, 1.06 (docs/theory.md §9.5 runs D, A2, B2), 1.33, 1.50, 1.77 —
 # from below a_th = 0.7655 to the top of the seed's range; the narrow channels that reach a ≈ 1.75
@@ -36,26 +46,38 @@ def _log(progress, msg):
 
 
 # ----------------------------------------------------------------------------------- theory
-def theory_curves(*, alpha=ALPHA, model="gk", mass_ratios=MASS_RATIOS, points=240, a_max=1.8):
+def theory_curves(*, alpha=None, model=None, mass_ratios=None, points=240, a_max=1.8, system=None):
     """Theory on a grid a_c < a <= a_max (clustered near a_c, where γ(a) has a vertical tangent).
 
-    Returns a dict of numpy arrays: ``a, a2, gamma, branch`` (+1 for γ >= 0, −1 for the γ < 0
-    continuation), the gas rheology and ``chi_mu<μ>, eta1_mu<μ>, N1_mu<μ>, M1_mu<μ>`` for every mass
-    ratio, plus the scalars ``a_th, a_c, gamma_c, z``.
+    ``system`` (default :data:`SEED`), or ``alpha``, ``model``, ``mass_ratios`` (the seed's where
+    not given; α12 = α, ω = 1). Returns a dict of numpy arrays: ``a, a2, gamma, branch`` (+1 for
+    γ >= 0, −1 for the γ < 0 continuation), the gas rheology and ``chi_mu<μ>, eta1_mu<μ>,
+    N1_mu<μ>, M1_mu<μ>`` for every tracer species, plus the scalars ``a_th, a_c, gamma_c, z``.
     """
-    from .sweep import gas_table, impurity_table, shear_grid
+    from .sweep import shear_grid, theory_table
 
-    a, cp = shear_grid(alpha=alpha, model=model, a_max=a_max, points=points, cluster=True)
+    system = _system(system, alpha, model, mass_ratios)
+    a, cp = shear_grid(system=system, a_max=a_max, points=points, cluster=True)
     if not a_max > float(cp.a_th):
         raise ValueError(f"a_max = {a_max} must exceed a_th = {float(cp.a_th):.6g}")
     a[0] = float(cp.a_c) * (1 + 1e-9)
-    out = gas_table(a, alpha=alpha, model=model)
-    imp = impurity_table(a, alpha=alpha, mass_ratio=mass_ratios, model=model)
-    out.update(imp)
-    ok = np.all([imp[f"result_mu{mu:g}"] == 0 for mu in np.atleast_1d(mass_ratios)], axis=0) & (out["result"] == 0)
+    out = theory_table(a, system=system)
+    ok = np.all([out[f"result_mu{t.mass_ratio:g}"] == 0 for t in system.tracers], axis=0) & (out["result"] == 0)
     out["converged"] = ok.astype(float)
     out.update(a_th=float(cp.a_th), a_c=float(cp.a_c), gamma_c=float(cp.gamma_c), z=float(cp.z))
     return out
+
+
+def _system(system, alpha=None, model=None, mass_ratios=None):
+    """``system``, or the seed's system with the keywords given (the one rule beside a system)."""
+    from .system import resolve
+
+    if system is not None:
+        resolve(system, "figures", alpha=alpha, model=model,
+                mass_ratio=None if mass_ratios is None else tuple(float(m) for m in mass_ratios))
+        return system
+    return System.of(alpha=ALPHA if alpha is None else alpha, model="gk" if model is None else model,
+                     mass_ratio=tuple(MASS_RATIOS if mass_ratios is None else (float(m) for m in mass_ratios)))
 
 
 # ------------------------------------------------------------------------------------- DSMC
@@ -65,13 +87,17 @@ DSMC_LABEL = "DSMC (kinetic model)"
 DSMC_COVARIANCES = ("cov_a_gamma", "cov_a_chi")
 
 
-def run_dsmc_points(*, alpha=ALPHA, runs=DSMC_RUNS, mass_ratios=MASS_RATIOS, particles=5000,
-                    steps=4000, key=0, model="gk", progress=True, devices=None):
+def run_dsmc_points(*, alpha=None, runs=DSMC_RUNS, mass_ratios=None, particles=5000,
+                    steps=4000, key=0, model=None, progress=True, devices=None, system=None):
     """Couette DSMC at every (U_w, L_sim) of ``runs`` with every mass ratio, as **one** ensemble
     run: the wall speeds are the members (one compiled program), the mass ratios are impurity
-    species sharing each member's gas (tracers do not act on the gas). Returns a list of point
-    dicts (one per wall speed and mass ratio)."""
+    species sharing each member's gas (tracers do not act on the gas). ``system`` (default
+    :data:`SEED`) or ``alpha``, ``model``, ``mass_ratios`` as in :func:`theory_curves`. Returns a
+    list of point dicts (one per wall speed and mass ratio)."""
     from jaxcouette import dsmc
+
+    system = _system(system, alpha, model, mass_ratios)
+    mass_ratios = tuple(t.mass_ratio for t in system.tracers)
 
     uw = [float(u) for u, _ in runs]
     lsim = np.array([float(L) for _, L in runs])
@@ -80,9 +106,8 @@ def run_dsmc_points(*, alpha=ALPHA, runs=DSMC_RUNS, mass_ratios=MASS_RATIOS, par
                    f"(mu = {', '.join(f'{m:g}' for m in mass_ratios)}), {particles} particles/species, "
                    f"{steps} steps ...")
     t0 = time.perf_counter()
-    m = dsmc.run_couette(alpha=alpha, wall_speed=uw, length=lsim,
-                         particles=particles, steps=steps, key=key, mass_ratio=tuple(mass_ratios),
-                         model=model, progress=progress, devices=devices)
+    m = dsmc.run_couette(system=_species(system), wall_speed=uw, length=lsim, particles=particles, steps=steps,
+                         key=key, progress=progress, devices=devices)
     dt = time.perf_counter() - t0
     points = []
     for i, (u, L) in enumerate(zip(uw, lsim)):
@@ -102,13 +127,31 @@ def run_dsmc_points(*, alpha=ALPHA, runs=DSMC_RUNS, mass_ratios=MASS_RATIOS, par
     return points
 
 
-def load_cached_points(path=CACHE_FILE):
-    """The shipped DSMC data set: (list of point dicts, settings dict)."""
+def _species(system):
+    """The system with its tracers as species (one result column each, also for one tracer)."""
+    import dataclasses
+
+    return dataclasses.replace(system, scalar_tracer=False)
+
+
+def load_cached_points(path=CACHE_FILE, *, system=None):
+    """The shipped DSMC data set: (list of point dicts, settings dict). With ``system``:
+    ValueError naming what differs when the data set is of another system (its ``settings["system"]``,
+    or for older files its α, model and mass ratios with α12 = α and ω = 1)."""
     path = pathlib.Path(path)
     if not path.exists():
         raise ValueError(f"cached DSMC data set not found: {path}")
     d = json.loads(path.read_text())
-    return d["points"], d.get("settings", {})
+    settings = d.get("settings", {})
+    if system is not None:
+        mus = tuple(dict.fromkeys(float(p["mu"]) for p in d["points"]))
+        have = (System.from_dict(settings["system"]) if "system" in settings else
+                System.of(alpha=settings.get("alpha", ALPHA), model=settings.get("model", "gk"), mass_ratio=mus))
+        diff = _species(system).differences(_species(have))
+        if diff:
+            raise ValueError(f"the cached DSMC data set {path} is of another system ({'; '.join(diff)}): "
+                             "run the DSMC for this system (drop --no-dsmc)")
+    return d["points"], settings
 
 
 def save_cache(points, path, settings):
@@ -141,103 +184,79 @@ def write_points_csv(points, path):
             w.writerow(p)
 
 
-def _branch_plot(ax, th, y, ls, label, color=None):
-    """γ >= 0 branch in black (or ``color``), the γ < 0 continuation in blue (or ``color``, faded)."""
-    a2, m = th["a2"], th["branch"] > 0
-    ax.plot(a2[m], y[m], ls, color=color or "k", lw=1.6, label=label)
-    mm = ~m
-    # join the two branches at a_th
-    idx = np.concatenate([np.nonzero(mm)[0], [np.argmax(m)]])
-    ax.plot(a2[idx], y[idx], ls, color=color or "tab:blue", alpha=0.45 if color else 1.0, lw=1.6)
-
-
-def _points(ax, pts, key, solid, label, color="k", marker="o"):
-    if not pts:
-        return
-    a = np.array([p["a"] for p in pts])
-    ae = np.array([p["a_err"] for p in pts])
-    y = np.array([p[key] for p in pts])
-    ye = np.array([p[key + "_err"] for p in pts])
-    ax.errorbar(a**2, y, xerr=2 * a * ae, yerr=ye, fmt=marker, ms=6, color=color, capsize=3,
-                mfc=color if solid else "white", mec=color, lw=1, label=label, zorder=5)
-
-
-def _mark_thresholds(ax, th):
-    ath2, ac2 = th["a_th"] ** 2, th["a_c"] ** 2
-    ax.axvline(ath2, color="gray", ls="--", lw=1)
-    ax.axvline(ac2, color="gray", ls=":", lw=1)
-    lo, hi = ax.get_ylim()
-    ax.set_ylim(lo, hi)
-    tr = ax.get_xaxis_transform()
-    kw = dict(color="dimgray", transform=tr, va="top", fontsize=11,
-              bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1))
-    ax.text(ath2, 0.97, r" $a_{\rm th}^2$", ha="left", **kw)
-    ax.text(ac2, 0.97, r"$a_c^2$ ", ha="right", **kw)
-
-
-def _panel(ax, name, th, pts):
-    """Draw one panel (name: '1a', '1b', '2a', '2b')."""
-    mu_pts = {mu: [p for p in pts if abs(p["mu"] - mu) < 1e-9] for mu in MASS_RATIOS}
+def _panel(ax, name, th, pts, mass_ratios=MASS_RATIOS):
+    """Draw one panel (name: '1a', '1b', '2a', '2b'); ``mass_ratios``: the tracers of the theory
+    lines (the first one's rheology in Fig. 2)."""
+    mus = tuple(mass_ratios)
+    mu_pts = {mu: [p for p in pts if abs(p["mu"] - mu) < 1e-9] for mu in mus}
+    mu0 = mus[0]
     if name == "1a":
-        _branch_plot(ax, th, th["gamma"], "-", "theory")
+        branch_plot(ax, th, th["gamma"], "-", "theory")
         # the impurity is a tracer: runs with the same key share the gas, so plot each U_w once
-        _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, DSMC_LABEL)
+        data_points(ax, mu_pts[mu0] or pts, "gamma", True, DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$\gamma$")
         ax.set_title(r"(a) curvature parameter $\gamma$")
         ax.legend(loc="lower right", fontsize=9)
     elif name == "1b":
-        _branch_plot(ax, th, th["chi_mu2"], "-", r"theory, $\mu=2$")
-        _branch_plot(ax, th, th["chi_mu0.5"], "--", r"theory, $\mu=0.5$")
-        _points(ax, mu_pts[2.0], "chi", True, DSMC_LABEL + r", $\mu=2$")
-        _points(ax, mu_pts[0.5], "chi", False, DSMC_LABEL + r", $\mu=0.5$")
+        for j, (mu, ls) in enumerate(zip(mus, ("-", "--", ":", "-."))):
+            branch_plot(ax, th, th[f"chi_mu{mu:g}"], ls, rf"theory, $\mu={mu:g}$")
+        for j, mu in enumerate(mus):
+            data_points(ax, mu_pts[mu], "chi", j == 0, DSMC_LABEL + rf", $\mu={mu:g}$")
         ax.set_ylabel(r"$\chi = T_1/T_2$")
         ax.set_title(r"(b) temperature ratio $\chi$")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2a":
-        _branch_plot(ax, th, th["eta1_mu2"], "-", r"$\eta_1^*$ theory")
-        _branch_plot(ax, th, th["N1_mu2"], "--", r"$N_1$ theory")
-        _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ " + DSMC_LABEL)
-        _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ " + DSMC_LABEL, marker="s")
+        branch_plot(ax, th, th[f"eta1_mu{mu0:g}"], "-", r"$\eta_1^*$ theory")
+        branch_plot(ax, th, th[f"N1_mu{mu0:g}"], "--", r"$N_1$ theory")
+        data_points(ax, mu_pts[mu0], "eta1", True, r"$\eta_1^*$ " + DSMC_LABEL)
+        data_points(ax, mu_pts[mu0], "N1", False, r"$N_1$ " + DSMC_LABEL, marker="s")
         ax.set_ylabel(r"$\eta_1^*$, $N_1$")
-        ax.set_title(r"(a) $\eta_1^*$ and $N_1$ ($\mu=2$)")
+        ax.set_title(rf"(a) $\eta_1^*$ and $N_1$ ($\mu={mu0:g}$)")
         ax.legend(loc="center right", fontsize=9)
     elif name == "2b":
-        _branch_plot(ax, th, th["M1_mu2"], "-", r"$M_1$ theory")
-        _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ " + DSMC_LABEL)
+        branch_plot(ax, th, th[f"M1_mu{mu0:g}"], "-", r"$M_1$ theory")
+        data_points(ax, mu_pts[mu0], "M1", True, r"$M_1$ " + DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$M_1$")
-        ax.set_title(r"(b) $M_1$ ($\mu=2$)")
+        ax.set_title(rf"(b) $M_1$ ($\mu={mu0:g}$)")
         ax.legend(loc="lower right", fontsize=9)
     ax.set_xlabel(r"$a^2$")
     ax.set_xlim(th["a_c"] ** 2 - 0.17, th["a2"][-1] * 1.02)
     ax.grid(alpha=0.3)
-    _mark_thresholds(ax, th)
+    mark_thresholds(ax, th["a_th"], th["a_c"], boxed=True)
 
 
 FIGURES = {"1a": "fig1a_gamma", "1b": "fig1b_chi", "2a": "fig2a_eta1_N1", "2b": "fig2b_M1"}
 
 
-def new_figure(figsize):
-    """A matplotlib Figure with an Agg canvas: no pyplot, no backend switch, nothing global."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _describe(system):
+    r"""The system in the figures' note: ``$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk)`` for the seed."""
+    ts = system.tracers
+    model = system.model if isinstance(system.model, str) else getattr(system.model, "name", "custom")
+    if all(t.alpha12 == system.alpha for t in ts):
+        txt = rf"$\alpha=\alpha_{{12}}={system.alpha:g}$"
+    else:
+        txt = rf"$\alpha={system.alpha:g}$, $\alpha_{{12}}=" + ", ".join(f"{t.alpha12:g}" for t in ts) + "$"
+    om = {t.size_ratio for t in ts}
+    txt += (rf", $\omega={om.pop():g}$" if len(om) == 1 else
+            r", $\omega=" + ", ".join(f"{t.size_ratio:g}" for t in ts) + "$")
+    return txt + f" ({model})"
 
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig
 
-
-def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
-    """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
+def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL, system=None):
+    """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths. ``system``:
+    the system of ``th`` (default :data:`SEED`): its tracers' mass ratios and the note."""
+    system = SEED if system is None else system
+    mus = tuple(t.mass_ratio for t in system.tracers)
     out = pathlib.Path(out)
-    note = (r"$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk); black: $\gamma>0$ branch, "
+    note = (_describe(system) + r"; black: $\gamma>0$ branch, "
             r"blue: $\gamma<0$ continuation;" + "\nsymbols: " + dsmc_label)
     paths = []
     for name, stem in FIGURES.items():
         fig = new_figure((5.2, 4.2))
         ax = fig.add_subplot()
-        _panel(ax, name, th, pts)
+        _panel(ax, name, th, pts, mus)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=7, color="dimgray")
         fig.tight_layout(rect=(0, 0.05, 1, 1))
@@ -247,9 +266,10 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
     fig = new_figure((11, 8.6))
     axs = fig.subplots(2, 2)
     for ax, name in zip(axs.ravel(), FIGURES):
-        _panel(ax, name, th, pts)
+        _panel(ax, name, th, pts, mus)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
-    fig.suptitle("Seed paper Figs. 1 and 2: " + note, fontsize=10)
+    fig.suptitle(("Seed paper Figs. 1 and 2: " if system == SEED else "Figs. 1 and 2 of the seed paper at ") + note,
+                 fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     p = out / "figures.png"
     fig.savefig(p, dpi=110)
@@ -258,25 +278,33 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
 
 
 def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.8,
-                 cache=CACHE_FILE, progress=True):
-    """The whole ``jaxcouette figures`` pipeline; returns the list of written paths."""
+                 cache=CACHE_FILE, progress=True, system=None):
+    """The whole ``jaxcouette figures`` pipeline; returns the list of written paths. ``system``:
+    the :class:`~jaxcouette.System` drawn (default :data:`SEED`; it needs tracer species and α;
+    the cached DSMC data set, ``dsmc=False``, is the seed's)."""
     from .metadata import run_metadata
 
+    system = SEED if system is None else system
+    if not system.tracers or system.alpha is None:
+        raise ValueError("figures: the system needs the restitution alpha and tracer species (Figs. 1(b), 2)")
+    mus = tuple(t.mass_ratio for t in system.tracers)
+    cached = None if dsmc else load_cached_points(cache, system=system)  # of this system? (before any work)
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    _log(progress, f"[figures] theory: gas + impurity (mu = 2, 0.5) on {points} shear rates ...")
+    _log(progress, f"[figures] theory: gas + impurity (mu = {', '.join(f'{m:g}' for m in mus)}) on {points} "
+                   "shear rates ...")
     t0 = time.perf_counter()
-    th = theory_curves(points=points, a_max=a_max)
+    th = theory_curves(points=points, a_max=a_max, system=system)
     t_theory = time.perf_counter() - t0
     _log(progress, f"[figures]   a_th = {th['a_th']:.6f}, a_c = {th['a_c']:.6f} ({t_theory:.1f} s)")
     if dsmc:
-        pts = run_dsmc_points(particles=particles, steps=steps, key=key, progress=progress)
+        pts = run_dsmc_points(particles=particles, steps=steps, key=key, progress=progress, system=system)
         dsmc_settings = dict(source="run", particles=particles, steps=steps, key=key,
                              runs=[list(r) for r in DSMC_RUNS], seconds=pts[0]["seconds"] if pts else 0.0)
         label = f"{DSMC_LABEL}, {particles} particles/species, {steps} steps"
     else:
-        pts, dsmc_settings = load_cached_points(cache)
+        pts, dsmc_settings = cached
         dsmc_settings = dict(dsmc_settings, source=str(cache))
         label = f"{DSMC_LABEL}, cached data set"
         _log(progress, f"[figures] DSMC: {len(pts)} cached points from {cache}")
@@ -285,9 +313,12 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
     write_points_csv(pts, out / "dsmc.csv")
     written += [out / "theory.csv", out / "dsmc.csv"]
     _log(progress, "[figures] plotting ...")
-    written += plot_figures(th, pts, out, dsmc_label=label)
-    meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, size_ratio=1.0, mass_ratios=list(MASS_RATIOS), model="gk",
-                        points=points, a_max=a_max, dsmc=dsmc_settings)
+    written += plot_figures(th, pts, out, dsmc_label=label, system=system)
+    ts = system.tracers
+    meta = run_metadata(alpha=system.alpha, alpha12=ts[0].alpha12 if len({t.alpha12 for t in ts}) == 1 else
+                        [t.alpha12 for t in ts], size_ratio=ts[0].size_ratio if len({t.size_ratio for t in ts}) == 1
+                        else [t.size_ratio for t in ts], mass_ratios=list(mus), model=system.to_dict()["model"],
+                        system=system.to_dict(), points=points, a_max=a_max, dsmc=dsmc_settings)
     meta.update(results=dict(z=th["z"], a_th=th["a_th"], a_c=th["a_c"], gamma_c=th["gamma_c"]),
                 seconds_theory=t_theory, seconds_total=time.perf_counter() - t_start,
                 files=[p.name for p in written])
@@ -298,36 +329,26 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
 
 
 # ------------------------------------------------------------------------ sweep figures (examples)
-def _thresholds(ax, cp, label=True):
-    ath2, ac2 = float(cp.a_th) ** 2, float(cp.a_c) ** 2
-    ax.axvline(ath2, color="gray", ls="--", lw=1)
-    ax.axvline(ac2, color="gray", ls=":", lw=1)
-    if label:
-        tr = ax.get_xaxis_transform()
-        ax.text(ath2, 0.98, r" $a_{\rm th}^2$", color="dimgray", transform=tr, va="top", ha="left")
-        ax.text(ac2, 0.98, r"$a_c^2$ ", color="dimgray", transform=tr, va="top", ha="right")
-
-
 def plot_gas_sweep(table, cp, path, *, title=""):
     """Three panels against a²: γ; η*, N, M, P_yy/p; κ*, φ* — theory of :func:`sweep.gas_table`
     (black γ > 0, blue γ < 0 continuation), a_th and a_c marked. Writes a PNG; returns its path."""
     fig = new_figure((13, 4))
     axs = fig.subplots(1, 3)
     th = dict(table)
-    _branch_plot(axs[0], th, th["gamma"], "-", None)
+    branch_plot(axs[0], th, th["gamma"], "-", None)
     axs[0].axhline(0, color="gray", lw=0.5)
     axs[0].set_ylabel(r"$\gamma$")
     axs[0].set_title("curvature " + title)
     for k, lab, c in (("eta", r"$\eta^*$", "C0"), ("N", r"$N$", "C1"), ("M", r"$M$", "C2"), ("Pyy", r"$P_{yy}/p$", "C3")):
-        _branch_plot(axs[1], th, th[k], "-", lab, color=c)
+        branch_plot(axs[1], th, th[k], "-", lab, color=c)
     axs[1].set_title(r"rheology (faded: $\gamma<0$ continuation)")
     for k, lab, c in (("kappa", r"$\kappa^*$", "C0"), ("phi", r"$\phi^*$", "C1")):
-        _branch_plot(axs[2], th, th[k], "-", lab, color=c)
+        branch_plot(axs[2], th, th[k], "-", lab, color=c)
     axs[2].set_title("heat flux")
     for ax in axs:
         ax.set_xlabel(r"$a^2$")
         ax.grid(alpha=0.3)
-        _thresholds(ax, cp)
+        mark_thresholds(ax, cp.a_th, cp.a_c)
     axs[1].legend(fontsize=9, loc="center right")
     axs[2].legend(fontsize=9)
     fig.tight_layout()
@@ -343,22 +364,22 @@ def plot_impurity_sweep(table, cp, path, *, mass_ratios=MASS_RATIOS, title=""):
     th = dict(table)
     mu0 = mass_ratios[0]
     for mu, ls in zip(mass_ratios, ("-", "--", ":", "-.")):
-        _branch_plot(axs[0], th, th[f"chi_mu{mu:g}"], ls, rf"$\mu={mu:g}$")
+        branch_plot(axs[0], th, th[f"chi_mu{mu:g}"], ls, rf"$\mu={mu:g}$")
     axs[0].set_ylabel(r"$\chi = T_1/T_2$")
     axs[0].set_title("Fig. 1(b): temperature ratio")
     axs[0].legend(loc="center right")
-    _branch_plot(axs[1], th, th[f"eta1_mu{mu0:g}"], "-", r"$\eta_1^*$")
-    _branch_plot(axs[1], th, th[f"N1_mu{mu0:g}"], "--", r"$N_1$")
+    branch_plot(axs[1], th, th[f"eta1_mu{mu0:g}"], "-", r"$\eta_1^*$")
+    branch_plot(axs[1], th, th[f"N1_mu{mu0:g}"], "--", r"$N_1$")
     axs[1].set_title(rf"Fig. 2(a): $\eta_1^*$, $N_1$ ($\mu={mu0:g}$)")
     axs[1].legend()
-    _branch_plot(axs[2], th, th[f"M1_mu{mu0:g}"], "-", r"$M_1$")
+    branch_plot(axs[2], th, th[f"M1_mu{mu0:g}"], "-", r"$M_1$")
     axs[2].axhline(0, color="gray", lw=0.5)
     axs[2].set_ylabel(r"$M_1$")
     axs[2].set_title(rf"Fig. 2(b): $M_1$ ($\mu={mu0:g}$)")
     for ax in axs:
         ax.set_xlabel(r"$a^2$")
         ax.grid(alpha=0.3)
-        _thresholds(ax, cp)
+        mark_thresholds(ax, cp.a_th, cp.a_c)
     fig.suptitle(title + r"; black: $\gamma>0$, blue: $\gamma<0$ continuation", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -40,6 +40,7 @@ from .ffunctions import node_integrals
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result, explain
+from .system import resolve
 from .roots import implicit_root, newton_bisect
 from .trace import a2_from_nodes, a2_nodes, a2_of_gamma, slope_at_threshold_closed, threshold_a2
 
@@ -145,12 +146,13 @@ def rheology_core(gamma, a, z, rule, z_nonneg=False, heat=True):
     )
 
 
-def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
+def gas_rheology(gamma, *, a, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Reduced rheology (:class:`GasRheology`) at a given curvature γ and shear rate a, without
     imposing the trace condition (docs/theory.md §5.1, §5.4); on the solution curve of :func:`solve_gas`
-    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`;
-    γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
+    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``), or ``system``, as in
+    :func:`solve_gas`; γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
     """
+    alpha, z, model = resolve(system, "gas_rheology", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, a, alpha, z)
     check_real("gamma", gamma)
@@ -159,9 +161,10 @@ def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
     return rheology_core(gamma, a, zz, get_rule(rule), z_nonneg=True)
 
 
-def gas_a2(gamma, *, alpha=None, z=None, model="gk", rule="default"):
+def gas_a2(gamma, *, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Explicit :math:`a^2(\gamma; z)` of the trace condition (docs/theory.md §5.2); any real γ;
-    ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`."""
+    ``alpha`` or ``z`` (with ``model``), or ``system``, as in :func:`solve_gas`."""
+    alpha, z, model = resolve(system, "gas_a2", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, alpha, z)
     check_real("gamma", gamma)
@@ -345,7 +348,7 @@ def raise_first_failure(result, a, what, **context):
     raise ValueError(msg + f" [result {code.name}]; pass errors='nan' to get NaN and the result codes instead")
 
 
-def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="raise"):
+def solve_gas(a, *, alpha=None, z=None, model=None, rule="default", errors="raise", system=None):
     r"""Solve the gas: γ(a) and the reduced rheology at shear rate ``a``.
 
     Args:
@@ -358,6 +361,9 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
         errors: ``"raise"`` (default): a concrete (non-traced) call raises ``ValueError`` for bad
             input and for points without a solution; ``"nan"``: return NaN there, with the reason in
             ``result``.
+        system: a :class:`~jaxcouette.System` in place of ``alpha``/``z`` and ``model`` (its gas; its
+            tracers are ignored here). A keyword given as well must equal the system's value, else
+            ``ValueError`` naming both (:func:`jaxcouette.system.resolve`).
 
     Returns:
         :class:`GasSolution`. γ and every output are differentiable in a, alpha and z with
@@ -368,6 +374,7 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     a < a_c gives NaN and ``BELOW_CRITICAL``; nothing hangs (all loops have fixed budgets).
     """
     choice("errors", errors, ("raise", "nan"))
+    alpha, z, model = resolve(system, "solve_gas", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(a, alpha, z)
     check = concrete and errors == "raise"

@@ -48,6 +48,7 @@ from .models import model_laws
 from .quadrature import get_rule
 from .result import Result
 from .roots import implicit_root, newton_bisect
+from .system import resolve, with_species_axis
 
 __all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation", "impurity_warm"]
 
@@ -105,11 +106,16 @@ def chi_equation(chi, params, laws, rule):
     return jnp.where(ok, chi / tau - lam, -jnp.inf)
 
 
-def impurity_residual(chi, *, a, gamma, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk",
-                      rule="default"):
+def impurity_residual(chi, *, a, gamma, alpha=None, alpha12=None, mass_ratio=None, size_ratio=None, model=None,
+                      rule="default", system=None):
     r"""The χ equation's residual :math:`R(\chi) = \chi/\tau - \Lambda(\tilde a,\tilde\gamma,\tilde z)`
     at a gas state (a, γ) (docs/theory.md §7.3); −inf where β + z₁ <= 0 (inadmissible). ``alpha12``
-    defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`."""
+    defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`; ``system`` as there
+    (several tracers: ``chi``, ``a``, ``gamma`` get the trailing species axis)."""
+    kw = resolve(system, "impurity_residual", require=("alpha", "tracers"), alpha=alpha, alpha12=alpha12,
+                 mass_ratio=mass_ratio, size_ratio=size_ratio, model=model)
+    alpha, alpha12, mass_ratio, size_ratio, model = kw.values()
+    chi, a, gamma = with_species_axis(system, chi, a, gamma)
     cache.configure()
     laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12
@@ -331,13 +337,14 @@ def impurity_warm(a, alpha, alpha12, mu, omega, gamma0, chi0, model, rule):
 def solve_impurity(
     a,
     *,
-    alpha,
+    alpha=None,
     alpha12=None,
-    mass_ratio,
-    size_ratio=1.0,
-    model="gk",
+    mass_ratio=None,
+    size_ratio=None,
+    model=None,
     rule="default",
     errors="raise",
+    system=None,
 ):
     r"""Solve the impurity: temperature ratio χ(a) and the impurity rheology.
 
@@ -345,11 +352,16 @@ def solve_impurity(
         a: reduced shear rate of the gas (>= 0; broadcasts with the other arguments).
         alpha: gas–gas restitution α in (0, 1].
         alpha12: impurity–gas restitution α₁₂ in (0, 1] (default: alpha).
-        mass_ratio: μ = m₁/m₂ > 0.
-        size_ratio: ω = d₁/d₂ > 0.
+        mass_ratio: μ = m₁/m₂ > 0 (required).
+        size_ratio: ω = d₁/d₂ > 0 (default 1).
         model: ``"gk"`` (default), ``"viscosity"``, a :class:`~jaxcouette.models.CollisionModel`
             or a :class:`~jaxcouette.models.CustomModel` with your own laws β(χ), z₁(χ), τ(χ).
         rule: quadrature accuracy; errors: ``"raise"`` or ``"nan"`` as in :func:`solve_gas`.
+        system: a :class:`~jaxcouette.System` with tracer species in place of ``alpha``,
+            ``alpha12``, ``mass_ratio``, ``size_ratio``, ``model`` (keywords given as well must
+            equal its values, :func:`jaxcouette.system.resolve`). Its shape rule: a scalar tracer
+            gives fields of ``a``'s shape; several tracers ``a.shape + (n_tracers,)`` (one column per
+            species).
 
     Returns:
         :class:`ImpuritySolution` (with the gas state in ``.gas``). χ and every output are
@@ -361,6 +373,10 @@ def solve_impurity(
     a concrete call with ``errors="raise"`` raises ``ValueError`` naming the first such point.
     """
     choice("errors", errors, ("raise", "nan"))
+    kw = resolve(system, "solve_impurity", require=("alpha", "tracers"), alpha=alpha, alpha12=alpha12,
+                 mass_ratio=mass_ratio, size_ratio=size_ratio, model=model)
+    alpha, alpha12, mass_ratio, size_ratio, model = kw.values()
+    a = with_species_axis(system, a)
     cache.configure()
     laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12

@@ -39,7 +39,7 @@ def versions() -> dict:
 
 
 def _own_version():
-    from . import __version__
+    from ._version import __version__
 
     return __version__
 

@@ -26,6 +26,10 @@ is a modelling choice. Every preset belongs to the one-parameter family labelled
 
 All quantities are dimensionless ratios to the gas collision frequency :math:`\nu_2`.
 A user can supply other laws with :class:`CustomModel`.
+
+:math:`z = \rho(1-\alpha)/2` and its inverse :math:`\alpha = 1 - 2z/\rho` are written once, in
+:class:`Laws` (:data:`FAMILY`); :class:`CollisionModel` uses them. The checked public evaluations
+(:func:`~jaxcouette.zeta_over_nu`, :func:`~jaxcouette.impurity_rates`) are in :mod:`jaxcouette.rates`.
 """
 from __future__ import annotations
 
@@ -46,8 +50,6 @@ __all__ = [
     "VISCOSITY",
     "PRESETS",
     "get_model",
-    "zeta_over_nu",
-    "impurity_rates",
     "resolve_z",
     "canonical_model",
     "model_to_dict",
@@ -84,8 +86,12 @@ class CollisionModel:
         return (8.0 * math.sqrt(math.pi) / 3.0) / self.rho
 
     def z(self, alpha):
-        """Gas ratio ``z = zeta_2/nu_2 = rho (1 - alpha)/2``."""
-        return self.rho * (1.0 - alpha) / 2.0
+        """Gas ratio ``z = zeta_2/nu_2 = rho (1 - alpha)/2`` (:meth:`Laws.z` of :data:`FAMILY`)."""
+        return FAMILY.z(alpha, self.rho)
+
+    def alpha(self, z):
+        """The inverse of :meth:`z`: ``alpha = 1 - 2 z / rho`` (:meth:`Laws.alpha` of :data:`FAMILY`)."""
+        return FAMILY.alpha(z, self.rho)
 
     def rates(self, chi, *, alpha, alpha12, mass_ratio, size_ratio):
         """Impurity laws :class:`ImpurityRates` ``(beta, z1, tau)`` at temperature ratio ``chi``."""
@@ -136,12 +142,15 @@ def _gk_rates(chi, alpha, alpha12, mu, omega):
 class Laws:
     """The collision laws as a solver program sees them: a static object plus one number ``rho``
     passed as *data*. ``z(alpha, rho)`` and ``rates(chi, rho, *, alpha, alpha12, mass_ratio,
-    size_ratio)``. For the preset family (:data:`FAMILY`) rho is the family label, so every
+    size_ratio)``, and the inverse of z, ``alpha(z, rho)``. For the preset family (:data:`FAMILY`) rho is the family label, so every
     :class:`CollisionModel` — ``"gk"``, ``"viscosity"`` or any other rho — runs in the same
     compiled program (a preset is a number, not a program); a :class:`CustomModel` is its own
     static laws (one program per model) and ignores rho. Obtain them with :func:`model_laws`."""
 
     def z(self, alpha, rho):
+        raise NotImplementedError
+
+    def alpha(self, z, rho):
         raise NotImplementedError
 
     def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
@@ -154,7 +163,12 @@ class _FamilyLaws(Laws):
     :class:`CollisionModel`, term for term (at rho = 1 the extra term is exactly 0)."""
 
     def z(self, alpha, rho):
+        """z = rho (1 - alpha)/2: the one place this law is written."""
         return rho * (1.0 - alpha) / 2.0
+
+    def alpha(self, z, rho):
+        """alpha = 1 - 2 z / rho (the inverse of :meth:`z`): the one place it is written."""
+        return 1.0 - 2.0 * z / rho
 
     def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
         beta, z1_gk, tau = _gk_rates(chi, alpha, alpha12, mass_ratio, size_ratio)
@@ -171,6 +185,10 @@ class _CustomLaws(Laws):
 
     def z(self, alpha, rho):
         return self.model.z(alpha)
+
+    def alpha(self, z, rho):
+        raise ValueError(f"model {self.model.name!r}: a CustomModel's z(alpha) has no inverse here (give alpha, "
+                         "not z, where its laws need alpha)")
 
     def rates(self, chi, rho, *, alpha, alpha12, mass_ratio, size_ratio):
         return self.model.rates(chi, alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio, size_ratio=size_ratio)
@@ -270,18 +288,6 @@ def model_from_dict(d):
     return CustomModel(d["name"], z, r)
 
 
-def zeta_over_nu(alpha, *, model="gk"):
-    r"""Gas cooling rate over collision frequency, :math:`z = \zeta_2/\nu_2`.
-
-    ``"gk"``: :math:`z = (1-\alpha)/2`; ``"viscosity"``: :math:`z = (5/6)(1-\alpha)`.
-    ``alpha`` must lie in (0, 1] (checked on concrete values; NaN outside under ``jit``).
-    """
-    m = get_model(model)
-    check_real("alpha", alpha, 0.0, 1.0, lo_open=True)
-    alpha = jnp.asarray(alpha, dtype=float)
-    return jnp.where((alpha > 0) & (alpha <= 1), m.z(alpha), jnp.nan)
-
-
 def resolve_z(alpha, z, model, *, check=True):
     """z from either ``alpha`` (through the preset ``model``) or directly (exactly one of them).
 
@@ -302,17 +308,3 @@ def resolve_z(alpha, z, model, *, check=True):
     check_real("z", z, 0.0, None, values=check)
     z = xp.asarray(z, dtype=float)
     return xp.where(z >= 0, z, np.nan)
-
-
-def impurity_rates(chi, *, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk"):
-    r"""The impurity laws :class:`ImpurityRates` :math:`(\beta, z_1, \tau)` of the chosen model at
-    :math:`\chi = T_1/T_2` (docs/theory.md §2); ``alpha12`` defaults to ``alpha``. Inputs broadcast."""
-    m = get_model(model)
-    alpha12 = alpha if alpha12 is None else alpha12
-    check_real("chi", chi, 0.0, None, lo_open=True)
-    check_real("alpha", alpha, 0.0, 1.0, lo_open=True)
-    check_real("alpha12", alpha12, 0.0, 1.0, lo_open=True)
-    check_real("mass_ratio", mass_ratio, 0.0, None, lo_open=True)
-    check_real("size_ratio", size_ratio, 0.0, None, lo_open=True)
-    f = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731
-    return m.rates(f(chi), alpha=f(alpha), alpha12=f(alpha12), mass_ratio=f(mass_ratio), size_ratio=f(size_ratio))

@@ -6,7 +6,10 @@ the examples (one copy of each).
   tangent) and always containing :math:`a_{th}` exactly (the joint of the two branches);
 * :func:`gas_table`, :func:`impurity_table` — every field of :class:`~jaxcouette.GasSolution` /
   :class:`~jaxcouette.ImpuritySolution` as numpy columns (one solve for the whole grid; several mass
-  ratios broadcast in one call).
+  ratios broadcast in one call); :func:`theory_table` — both for a :class:`~jaxcouette.System`.
+
+Every function takes ``system=`` in place of the physical keywords (:func:`jaxcouette.system.resolve`);
+the values come from :func:`jaxcouette.theory_at`, the one evaluation of the theory at a system.
 
 All values are dimensionless, as in the solvers; NaN (with the ``result`` column) where a point has
 no solution.
@@ -15,18 +18,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["GAS_COLUMNS", "IMPURITY_COLUMNS", "shear_grid", "gas_table", "impurity_table", "write_table"]
+__all__ = ["GAS_COLUMNS", "IMPURITY_COLUMNS", "shear_grid", "gas_table", "impurity_table", "theory_table",
+           "write_table"]
 
 GAS_COLUMNS = ("gamma", "eta", "Pxx", "Pyy", "Pzz", "N", "M", "kappa", "phi", "ambiguity", "result")
 IMPURITY_COLUMNS = ("chi", "eta1", "N1", "M1", "Pxx1", "Pyy1", "Pzz1", "kappa1", "phi1", "result")
 
 
-def shear_grid(*, alpha=None, z=None, model="gk", a_min=None, a_max=2.0, points=200, cluster=False,
-               with_threshold=True):
+def shear_grid(*, alpha=None, z=None, model=None, a_min=None, a_max=2.0, points=200, cluster=False,
+               with_threshold=True, system=None):
     """Shear rates for a sweep, and the :class:`~jaxcouette.CriticalPoint` of the gas.
 
     Args:
-        alpha, z, model: the gas (as in :func:`~jaxcouette.solve_gas`; scalars).
+        alpha, z, model: the gas (as in :func:`~jaxcouette.solve_gas`; scalars); or ``system``.
         a_min: smallest shear rate (default: a_c (1 + 1e-6), just above the critical point).
         a_max: largest shear rate (> a_min).
         points: number of shear rates (>= 2).
@@ -39,7 +43,10 @@ def shear_grid(*, alpha=None, z=None, model="gk", a_min=None, a_max=2.0, points=
     from ._validate import scalar
     from .critical import critical_point
 
+    from .system import resolve
+
     points = scalar("points", points, 2, integer=True)
+    alpha, z, model = resolve(system, "shear_grid", alpha=alpha, z=z, model=model).values()
     cp = critical_point(alpha=alpha, z=z, model=model)
     ac, ath = float(cp.a_c), float(cp.a_th)
     lo = ac * (1 + 1e-6) if a_min is None else scalar("a_min", a_min, 0.0)
@@ -53,34 +60,78 @@ def shear_grid(*, alpha=None, z=None, model="gk", a_min=None, a_max=2.0, points=
     return a, cp
 
 
-def gas_table(a, *, alpha=None, z=None, model="gk", rule="default"):
-    """:func:`~jaxcouette.solve_gas` on ``a`` as a dict of numpy columns ``a, a2, branch`` (+1 for
-    γ >= 0, −1 on the continuation) and :data:`GAS_COLUMNS` (NaN where there is no solution)."""
-    from .gas import solve_gas
+def _system(system, where, **kw):
+    """The System of a table: ``system``, or the one of the keywords (the one rule beside it)."""
+    from .system import System, resolve
 
-    a = np.asarray(a, dtype=float)
-    s = solve_gas(a, alpha=alpha, z=z, model=model, rule=rule, errors="nan")
-    out = {"a": a, "a2": a**2, "branch": np.where(a >= np.asarray(s.a_th), 1.0, -1.0)}
-    out.update({k: np.asarray(getattr(s, k), dtype=float) for k in GAS_COLUMNS})
+    v = resolve(system, where, **kw)
+    if system is not None:
+        return system if "mass_ratio" in kw else system.gas()
+    return System.of(**v)
+
+
+def _gas_columns(a, g):
+    out = {"a": a, "a2": a**2, "branch": np.where(a >= np.asarray(g.a_th), 1.0, -1.0)}
+    out.update({k: np.asarray(getattr(g, k), dtype=float) for k in GAS_COLUMNS})
     return out
 
 
-def impurity_table(a, *, alpha, mass_ratio, alpha12=None, size_ratio=1.0, model="gk", rule="default"):
-    """:func:`~jaxcouette.solve_impurity` on ``a`` for one or several mass ratios (one broadcast
-    solve) as numpy columns ``<field>_mu<μ>`` for the fields of :data:`IMPURITY_COLUMNS`; with one
-    mass ratio also the plain names."""
-    from .impurity import solve_impurity
-
-    a = np.asarray(a, dtype=float)
-    mus = np.atleast_1d(np.asarray(mass_ratio, dtype=float))
-    s = solve_impurity(a[:, None], alpha=alpha, alpha12=alpha12, mass_ratio=mus[None, :], size_ratio=size_ratio,
-                       model=model, rule=rule, errors="nan")
+def _impurity_columns(imp, mus):
     out = {}
     for j, mu in enumerate(mus):
         for k in IMPURITY_COLUMNS:
-            out[f"{k}_mu{mu:g}"] = np.asarray(getattr(s, k)[:, j], dtype=float)
-    if mus.size == 1:
+            out[f"{k}_mu{mu:g}"] = np.asarray(getattr(imp, k)[:, j], dtype=float)
+    if len(mus) == 1:
         out.update({k: out[f"{k}_mu{mus[0]:g}"] for k in IMPURITY_COLUMNS})
+    return out
+
+
+def _species(system):
+    """The system with its tracers on a species axis (a scalar tracer as one species)."""
+    import dataclasses
+
+    return dataclasses.replace(system, scalar_tracer=False) if system.scalar_tracer else system
+
+
+def gas_table(a, *, alpha=None, z=None, model=None, rule="default", system=None):
+    """:func:`~jaxcouette.solve_gas` on ``a`` as a dict of numpy columns ``a, a2, branch`` (+1 for
+    γ >= 0, −1 on the continuation) and :data:`GAS_COLUMNS` (NaN where there is no solution)."""
+    from .theory import theory_at
+
+    a = np.asarray(a, dtype=float)
+    s = _system(system, "gas_table", alpha=alpha, z=z, model=model)
+    return _gas_columns(a, theory_at(a, system=s.gas(), rule=rule).gas)
+
+
+def impurity_table(a, *, alpha=None, mass_ratio=None, alpha12=None, size_ratio=None, model=None, rule="default",
+                   system=None):
+    """:func:`~jaxcouette.solve_impurity` on ``a`` for one or several mass ratios (one broadcast
+    solve) as numpy columns ``<field>_mu<μ>`` for the fields of :data:`IMPURITY_COLUMNS`; with one
+    mass ratio also the plain names. ``size_ratio``, ``alpha12``: a number or one per mass ratio."""
+    from .theory import theory_at
+
+    a = np.asarray(a, dtype=float)
+    if system is None and mass_ratio is not None:
+        mus = np.atleast_1d(np.asarray(mass_ratio, dtype=float))
+        mass_ratio = tuple(float(m) for m in mus)
+    s = _species(_system(system, "impurity_table", alpha=alpha, alpha12=alpha12, mass_ratio=mass_ratio,
+                         size_ratio=size_ratio, model=model))
+    if not s.tracers:
+        raise ValueError("impurity_table: mass_ratio is required (or a system with tracer species)")
+    imp = theory_at(a, system=s, rule=rule).impurity
+    return _impurity_columns(imp, [t.mass_ratio for t in s.tracers])
+
+
+def theory_table(a, *, system, rule="default"):
+    """The columns of :func:`gas_table` and (a system with tracers) :func:`impurity_table` of
+    ``system`` at ``a``, from one :func:`jaxcouette.theory_at` call."""
+    from .theory import theory_at
+
+    a = np.asarray(a, dtype=float)
+    th = theory_at(a, system=_species(system), rule=rule)
+    out = _gas_columns(a, th.gas)
+    if th.impurity is not None:
+        out.update(_impurity_columns(th.impurity, [t.mass_ratio for t in system.tracers]))
     return out
 
 

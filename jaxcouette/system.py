@@ -13,10 +13,15 @@ over mass ratios). :meth:`System.theory` returns the theory in those shapes, and
 ``dsmc.run_couette(system=s, ...)`` measures in the same shapes (ensemble members add a leading
 axis).
 
+**One rule** beside ``system=`` (every entry point: theory, distribution, sweep, DSMC, CLI's
+``--system``; :func:`resolve`): a keyword that is also given must equal the system's value (then
+it is fine), else ``ValueError`` naming both values; keywords not given come from the system.
+
 Who carries it: a DSMC :class:`~jaxcouette.dsmc.Scene` holds the canonical model and the tracer
 layout (static), its :class:`~jaxcouette.dsmc.Params` the values; ``SimulationResult.system`` and
 ``Measurement.system`` give it back (``.systems``: one per ensemble member), and
 ``Measurement.to_fit_data`` checks it before data of several runs are fitted together.
+The theory at a system is :func:`jaxcouette.theory_at` (:meth:`System.theory`).
 """
 from __future__ import annotations
 
@@ -28,7 +33,7 @@ import numpy as np
 
 from .models import canonical_model, get_model, model_from_dict, model_to_dict
 
-__all__ = ["Tracer", "System"]
+__all__ = ["Tracer", "System", "KEYWORD_DEFAULTS", "resolve", "with_species_axis", "register_theory"]
 
 
 def _real(name, v, lo=None, hi=None, lo_open=True):
@@ -214,31 +219,42 @@ class System:
 
     # ------------------------------------------------------------------ theory
     def theory(self, a, *, rule="default", errors="nan"):
-        """The theory at shear rate(s) ``a``: ``(GasSolution, ImpuritySolution or None)``; impurity
-        fields have the shape of ``a`` for a scalar tracer, ``a.shape + (n_tracers,)`` otherwise —
-        the shapes of a DSMC :class:`~jaxcouette.dsmc.Measurement` of this system."""
-        import jax.numpy as jnp
+        """The theory at shear rate(s) ``a``: :func:`jaxcouette.theory_at` ``(a, system=self)``, a
+        ``(gas, impurity)`` pair (:class:`~jaxcouette.theory.SystemTheory`); impurity fields have
+        the shape of ``a`` for a scalar tracer, ``a.shape + (n_tracers,)`` otherwise — the shapes of
+        a DSMC :class:`~jaxcouette.dsmc.Measurement` of this system."""
+        if not _THEORY:  # jaxcouette/__init__ imports jaxcouette.theory, which registers it
+            raise RuntimeError("the theory is not loaded: import jaxcouette")
+        return _THEORY[0](a, system=self, rule=rule, errors=errors)
 
-        from .gas import solve_gas
-        from .impurity import solve_impurity
+    def resolve(self, where, **given) -> dict:
+        """The one rule (module docstring) for the keywords ``given`` (name -> value, None: not
+        given) beside this system: returns name -> the system's value (``alpha`` or ``z``, the other
+        None; ``model``; with tracers ``mass_ratio``, ``size_ratio``, ``alpha12``: a number for a
+        scalar tracer, a numpy array (one per species) otherwise; without tracers None, and
+        ``size_ratio`` 1.0); ValueError naming both values where a given keyword differs."""
+        out = {}
+        for name, v in given.items():
+            if name not in KEYWORD_DEFAULTS:
+                raise ValueError(f"{where}: {name!r} is not a physical keyword of a System")
+            mine = self._keyword_value(name)
+            if v is not None:
+                ref = self.z_value if name == "z" else mine
+                if not _same(name, v, ref):
+                    whose = (f"the system's {name} = {_show_value(ref)}" if ref is not None else
+                             f"the system (which gives {'z = %r' % self.z if name == 'alpha' else 'no tracer species'})")
+                    raise ValueError(f"{where}: {name} = {_show_value(v)} contradicts {whose}; give the system alone, "
+                                     "or keywords equal to its values")
+            out[name] = mine
+        return out
 
-        a = jnp.asarray(a, dtype=float)
-        gz = {"alpha": self.alpha} if self.alpha is not None else {"z": self.z}
-        g = solve_gas(a, **gz, model=self.model, rule=rule, errors=errors)
+    def _keyword_value(self, name):
+        if name in ("alpha", "z", "model"):
+            return getattr(self, name)
         if not self.tracers:
-            return g, None
-        if self.alpha is None:
-            raise ValueError("theory: the impurity laws need alpha (the system gives only z)")
-        if self.scalar_tracer:
-            t = self.tracers[0]
-            imp = solve_impurity(a, alpha=self.alpha, alpha12=t.alpha12, mass_ratio=t.mass_ratio,
-                                 size_ratio=t.size_ratio, model=self.model, rule=rule, errors=errors)
-            return g, imp
-        col = lambda k: jnp.asarray([getattr(t, k) for t in self.tracers])  # noqa: E731
-        imp = solve_impurity(a[..., None], alpha=self.alpha, alpha12=col("alpha12"),
-                             mass_ratio=col("mass_ratio"), size_ratio=col("size_ratio"),
-                             model=self.model, rule=rule, errors=errors)
-        return g, imp
+            return KEYWORD_DEFAULTS[name]
+        v = self._per_species(name)
+        return v if self.scalar_tracer else np.asarray(v, dtype=float)
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict:
@@ -252,6 +268,93 @@ class System:
         return System(alpha=d.get("alpha"), z=d.get("z"), model=model_from_dict(d.get("model", "gk")),
                       tracers=tuple(Tracer(**t) for t in d.get("tracers", ())),
                       scalar_tracer=bool(d.get("scalar_tracer", False)))
+
+
+#: the package's defaults of the physical keywords (None: none, or "give it")
+KEYWORD_DEFAULTS = {"alpha": None, "z": None, "model": "gk", "mass_ratio": None, "size_ratio": 1.0, "alpha12": None}
+
+_THEORY: list = []
+
+
+def register_theory(fn):
+    """Set the function :meth:`System.theory` calls (``jaxcouette.theory`` does, on import: the
+    theory sits a layer above the system, which imports no solver)."""
+    _THEORY[:] = [fn]
+    return fn
+
+
+def resolve(system, where, *, require=(), **given) -> dict:
+    """The physical keywords of an entry point ``where`` (its name, for messages) from ``system``
+    and the keywords ``given`` (name -> value; None: not given) by the one rule of the module
+    docstring. Without a system: the keywords, None replaced by :data:`KEYWORD_DEFAULTS`. With one:
+    :meth:`System.resolve` (its values; a given keyword must equal them). ``require``: names the
+    entry point cannot do without (``"alpha"``: the impurity laws; ``"tracers"``: an impurity);
+    ValueError when the system lacks them."""
+    if system is None:
+        return {k: (KEYWORD_DEFAULTS.get(k) if v is None else v) for k, v in given.items()}
+    if not isinstance(system, System):
+        raise ValueError(f"{where}: system must be a jaxcouette.System, got {type(system).__name__}")
+    if "alpha" in require and system.alpha is None:
+        raise ValueError(f"{where}: the system gives z = {system.z!r}, not alpha (the impurity laws need the "
+                         "restitution alpha)")
+    if "tracers" in require and not system.tracers:
+        raise ValueError(f"{where}: the system has no tracer species (give it tracers: System.of(..., mass_ratio=...))")
+    return system.resolve(where, **given)
+
+
+def with_species_axis(system, *xs):
+    """``xs`` with a trailing axis (for the species) when ``system`` holds several tracers (the shape
+    rule of the module docstring: impurity values ``x.shape + (n_tracers,)``); unchanged otherwise
+    (no system, no tracers, a scalar tracer). None stays None."""
+    if system is None or not system.tracers or system.scalar_tracer:
+        return xs if len(xs) != 1 else xs[0]
+    from ._config import is_concrete
+
+    def add(x):
+        if x is None:
+            return None
+        if is_concrete(x):
+            return np.asarray(x, dtype=float)[..., None]
+        import jax.numpy as jnp
+
+        return jnp.asarray(x)[..., None]
+
+    out = tuple(add(x) for x in xs)
+    return out if len(out) != 1 else out[0]
+
+
+def _same(name, given, ref) -> bool:
+    """Whether a keyword equals the system's value (models by their canonical physics; numbers
+    exactly, a number standing for every species)."""
+    if ref is None:
+        return False
+    if name == "model":
+        try:
+            return canonical_model(given) == ref
+        except ValueError:
+            return False
+    from ._config import is_concrete
+
+    if not is_concrete(given):
+        raise ValueError(f"{name}: a traced value cannot be checked against system= (inside jit/vmap/grad): "
+                         "give the system alone, or the keywords alone")
+    try:
+        g, r = np.asarray(given, dtype=float), np.asarray(ref, dtype=float)
+        return bool(np.array_equal(np.broadcast_to(g, np.broadcast_shapes(g.shape, r.shape)),
+                                   np.broadcast_to(r, np.broadcast_shapes(g.shape, r.shape))))
+    except (TypeError, ValueError):
+        return False
+
+
+def _show_value(v):
+    if isinstance(v, (bool, int, float, str, tuple, list)) or v is None:
+        return repr(v)
+    if hasattr(v, "__array__") and not hasattr(v, "rates"):
+        x = np.asarray(v)
+        if x.ndim == 0:
+            return repr(x.item())
+        return repr(x.tolist()) if x.size <= 8 else f"an array of shape {x.shape}"
+    return _show(v)
 
 
 def _show(v):

@@ -7,14 +7,21 @@
   empty and still deduplicates within the session). ``JAXCOUETTE_TEST_CACHE=off`` disables it.
   jaxcouette respects a cache configured this way (jaxcouette.cache); subprocesses get it through
   ``JAXCOUETTE_CACHE_DIR``.
+* ``tests/references`` is importable: ``import reference`` is the independent mpmath/SciPy
+  implementation (tests/references/reference.py; not part of the package).
 """
 import os
 import pathlib
+import sys
 
 import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+_REFERENCES = str(pathlib.Path(__file__).resolve().parent / "references")
+if _REFERENCES not in sys.path:
+    sys.path.insert(0, _REFERENCES)
 
 _CACHE = os.environ.get("JAXCOUETTE_TEST_CACHE", str(pathlib.Path(__file__).resolve().parents[1]
                                                       / ".pytest_cache" / "jax-compilation-cache"))

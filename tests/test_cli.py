@@ -200,3 +200,92 @@ def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "figures.png").stat().st_size > 0
+
+
+# ------------------------------------------------------------------------ --system (issue 24)
+def _system_file(tmp_path, *args, name="s.json"):
+    p = tmp_path / name
+    assert cli.main(["system", *args, "--out", str(p)]) == 0
+    return p
+
+
+def test_system_subcommand_writes_the_system(tmp_path, capsys):
+    from jaxcouette.system import System
+
+    p = _system_file(tmp_path, "--alpha", "0.5", "--model", "viscosity", "--mass-ratio", "2,0.5", "--alpha12", "0.7")
+    assert System.from_dict(json.loads(p.read_text())) == System.of(alpha=0.5, model="viscosity",
+                                                                     mass_ratio=(2.0, 0.5), alpha12=0.7)
+    assert "tracer mu = 0.5, omega = 1, alpha12 = 0.7" in capsys.readouterr().out
+    one = _system_file(tmp_path, "--alpha", "0.5", "--mass-ratio", "2", name="one.json")
+    assert System.from_dict(json.loads(one.read_text())).scalar_tracer
+    z = _system_file(tmp_path, "--z", "0.3", name="z.json")
+    assert System.from_dict(json.loads(z.read_text())) == System(z=0.3)
+    assert cli.main(["system", "--alpha", "0.5", "--z", "0.3", "--out", str(tmp_path / "x.json")]) == 2
+    assert "exactly one of --alpha" in _err_line(capsys)
+
+
+def test_sweep_with_a_system_file_is_the_sweep_with_flags(tmp_path, capsys):
+    s = _system_file(tmp_path, "--alpha", "0.5", "--model", "viscosity", "--mass-ratio", "2,0.5", "--alpha12", "0.7")
+    common = ["--points", "4", "--a-max", "1.6"]
+    assert cli.main(["sweep", "impurity", "--system", str(s), "--out", str(tmp_path / "a.csv")] + common) == 0
+    assert cli.main(["sweep", "impurity", "--alpha", "0.5", "--model", "viscosity", "--mass-ratio", "2,0.5",
+                     "--alpha12", "0.7", "--out", str(tmp_path / "b.csv")] + common) == 0
+    # the same rows, bit for bit as written (one block per tracer species)
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    side = json.loads((tmp_path / "a.json").read_text())["settings"]
+    assert side["physical_system"]["model"] == "viscosity" and side["scanned"] == "mass_ratio"
+    assert cli.main(["sweep", "gas", "--system", str(s), "--out", str(tmp_path / "g.csv")] + common) == 0
+    assert cli.main(["sweep", "gas", "--alpha", "0.5", "--model", "viscosity", "--out", str(tmp_path / "h.csv")]
+                    + common) == 0
+    assert (tmp_path / "g.csv").read_text() == (tmp_path / "h.csv").read_text()
+    capsys.readouterr()
+
+
+def test_a_flag_contradicting_the_system_file_is_one_error_line(tmp_path, capsys):
+    s = _system_file(tmp_path, "--alpha", "0.5", "--mass-ratio", "2")
+    gas = _system_file(tmp_path, "--alpha", "0.5", name="gas.json")
+    other = _system_file(tmp_path, "--alpha", "0.6", "--mass-ratio", "2,0.5", name="other.json")
+    data = tmp_path / "d.csv"
+    data.write_text("a,gamma,gamma_err\n1.0,0.03,0.002\n1.2,0.06,0.002\n")
+    capsys.readouterr()
+    for argv, words in [
+        (["sweep", "impurity", "--alpha", "0.6"], ("alpha = 0.6", "alpha = 0.5")),
+        (["sweep", "impurity", "--mass-ratio", "1,2"], ("--mass-ratio takes one value with --system",)),
+        (["simulate", "--wall-speed", "3", "--alpha", "0.6"], ("alpha = 0.6", "alpha = 0.5")),
+        (["simulate", "--wall-speed", "3", "--model", "viscosity"], ("model = 'viscosity'", "model = 'gk'")),
+        (["compare", "--out", str(tmp_path / "c"), "--alpha", "0.6"], ("alpha = 0.6", "alpha = 0.5")),
+        ([ "fit", str(data), "--size-ratio", "2"], ("size_ratio = 2.0", "size_ratio = 1.0")),
+    ]:
+        assert cli.main(argv + ["--system", str(s)]) == 2, argv
+        line = _err_line(capsys)
+        assert all(w in line for w in words), (argv, line)
+    assert cli.main(["figures", "--out", str(tmp_path / "f"), "--system", str(gas)]) == 2
+    assert "tracer species" in _err_line(capsys)
+    assert cli.main(["figures", "--no-dsmc", "--out", str(tmp_path / "f"), "--system", str(other)]) == 2
+    line = _err_line(capsys)
+    assert "cached DSMC data set" in line and "alpha (0.6 vs 0.5)" in line, line
+    assert cli.main(["sweep", "gas", "--system", str(tmp_path / "missing.json")]) == 2
+    assert "no such file" in _err_line(capsys)
+
+
+@pytest.mark.slow  # two fits and two small DSMC runs
+def test_fit_and_simulate_with_a_system_file_are_the_runs_with_flags(tmp_path, capsys):
+    import jaxcouette as jc
+
+    s = _system_file(tmp_path, "--alpha", "0.5", "--model", "viscosity", "--mass-ratio", "2")
+    a = np.array([1.2, 1.4, 1.7])
+    g = jc.solve_impurity(a, alpha=0.5, mass_ratio=2.0, model="viscosity")
+    p = tmp_path / "d.csv"
+    p.write_text("a,gamma,gamma_err,chi,chi_err\n" + "".join(
+        f"{x!r},{y!r},0.002,{c!r},0.01\n" for x, y, c in zip(a.tolist(), np.asarray(g.gas.gamma).tolist(),
+                                                             np.asarray(g.chi).tolist())))
+    for i, argv in enumerate((["--system", str(s)], ["--model", "viscosity", "--mass-ratio", "2"])):
+        assert cli.main(["fit", str(p), "--no-intervals", "--out", str(tmp_path / f"e{i}.json")] + argv) == 0
+    e0, e1 = (json.loads((tmp_path / f"e{i}.json").read_text())["result"] for i in range(2))
+    assert e0["params"] == e1["params"] and abs(e0["params"]["alpha"] - 0.5) < 1e-6
+    run = ["simulate", "--wall-speed", "3", "--particles", "300", "--steps", "120", "--length", "4"]
+    for i, argv in enumerate((["--system", str(s)], ["--alpha", "0.5", "--model", "viscosity", "--mass-ratio", "2"])):
+        assert cli.main(run + argv + ["--out", str(tmp_path / f"r{i}.json")]) == 0
+    r0, r1 = (json.loads((tmp_path / f"r{i}.json").read_text())["results"] for i in range(2))
+    assert r0 == r1  # the same run, bit for bit
+    capsys.readouterr()

@@ -1,6 +1,6 @@
 """Threshold a_th, slope S_th and the critical point (γ_c, a_c): values, stationarity, implicit
 derivatives, concrete de-duplication. References: docs/theory.md §10.2 / §6 tables (tests/reference_data.py)
-and the SciPy script's independent critical point (jaxcouette.reference.critical_sp)."""
+and the SciPy script's independent critical point (tests/references/reference.py, critical_sp)."""
 import math
 
 import jax
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxcouette as jc
-from jaxcouette import reference as mpref
+import reference as mpref
 
 import programs
 import reference_data as ref

@@ -44,8 +44,16 @@ def test_numpy_shape_rule_and_dialect():
     from jaxcouette.dsmc.params import systems_of
 
     assert systems_of(sc1, p1) == (two,)
-    with pytest.raises(ValueError, match="system= already fixes alpha"):
+    # the package's one rule: a keyword beside the system must equal its value (then it is fine)
+    with pytest.raises(ValueError, match=r"alpha = 0.6 contradicts the system's alpha = 0.5"):
         dsmc.couette(system=two, alpha=0.6, wall_speed=4.0, length=8.0, particles=400)
+    with pytest.raises(ValueError, match=r"model = 'viscosity' contradicts the system's model = 'gk'"):
+        dsmc.couette(system=two, model="viscosity", wall_speed=4.0, length=8.0, particles=400)
+    sc3, p3 = dsmc.couette(system=two, alpha=0.5, model="gk", mass_ratio=(2.0, 0.5), size_ratio=[1.0, 2.0],
+                           wall_speed=4.0, length=8.0, particles=400, cells=10)
+    assert sc3 == sc1 and all(np.array_equal(x, y) for x, y in zip(p3, p1))
+    with pytest.raises(ValueError, match="gives z = 0.3, not alpha"):
+        dsmc.couette(system=System.of(z=0.3), wall_speed=4.0, length=8.0, particles=400)
     with pytest.raises(ValueError, match="alpha"):
         dsmc.couette(wall_speed=4.0, length=8.0, particles=400)
 

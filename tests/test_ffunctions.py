@@ -1,5 +1,5 @@
 """F_{0,m}, F_{1,m}, heat-flux integrals: values against mpmath, identities, limits, gradients,
-transforms, bad input. References: 30-digit mpmath (jaxcouette.reference.F_mp) and the 40-digit
+transforms, bad input. References: 30-digit mpmath (tests/references/reference.py, F_mp) and the 40-digit
 table of docs/theory.md §10.1 (tests/reference_data.py)."""
 import math
 
@@ -11,7 +11,7 @@ import pytest
 from jax.test_util import check_grads
 
 import jaxcouette as jc
-from jaxcouette import reference as mpref
+import reference as mpref
 from jaxcouette.ffunctions import f_moments, heat_flux_integrals
 
 import reference_data as ref

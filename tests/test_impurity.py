@@ -3,7 +3,7 @@ result codes, bad input.
 
 References: tests/references/mp30_gamma_chi.json (30-digit mpmath, several μ, ω, α12 ≠ α, both
 presets and branches), docs/theory.md §10.5–10.6 tables (tests/reference_data.py), and the SciPy script
-of jaxcouette.reference for a user-defined collision model.
+of tests/references/reference.py for a user-defined collision model.
 """
 import json
 import pathlib
@@ -15,7 +15,7 @@ import pytest
 from jax.test_util import check_grads
 
 import jaxcouette as jc
-from jaxcouette import reference as mpref
+import reference as mpref
 
 import programs
 import reference_data as ref

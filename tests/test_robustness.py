@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import jaxcouette as jc
-from jaxcouette.reference import F_sp as sp_F, a2_sp as sp_a2
+from reference import F_sp as sp_F, a2_sp as sp_a2
 
 import programs
 

@@ -1,6 +1,6 @@
 """jaxcouette.special: Gaussian averages A, Φ₂, Ψ₂, Ψ₄, erfcx, the σ kernel.
 
-References: 60-digit mpmath closed forms (jaxcouette.reference.averages_mp); tolerances are those of
+References: 60-digit mpmath closed forms (tests/references/reference.py, averages_mp); tolerances are those of
 the recipe (docs/theory.md §8.1) as measured, stated per test.
 """
 import math
@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxcouette import reference as ref
+import reference as ref
 from jaxcouette.special import PSI_SWITCH, erfcx, gaussian_averages, sigma_kernel
 
 NAMES = ("A", "Phi2", "Psi2", "Psi4")

@@ -106,7 +106,7 @@ def _needs_drag(model, alpha, alpha12, n_imp):
 
 
 def couette(*, alpha=None, wall_speed=None, length, particles, wall_temperature=1.0, mass_ratio=None,
-            size_ratio=1.0, alpha12=None, impurity_particles=None, model="gk", cells=100, dt=0.01,
+            size_ratio=None, alpha12=None, impurity_particles=None, model=None, cells=100, dt=0.01,
             sample=SAMPLE_CHOICES, sample_every=5, precision="float64", drag=None,
             collisions="bgk", system=None, velocity_histograms=None, wall_temperature_lower=None,
             wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None):
@@ -124,8 +124,10 @@ def couette(*, alpha=None, wall_speed=None, length, particles, wall_temperature=
     may be 1-d sequences: an ensemble (one member per entry). ``mass_ratio`` is one number per impurity species (a number:
     one species with scalar impurity results; a sequence: several tracers sharing the gas, one
     result each; an (E, species) array: per member); ``size_ratio``/``alpha12`` broadcast to it
-    (``alpha12=None``: α12 = α). ``system``: a :class:`~jaxcouette.system.System` in place of
-    ``alpha, model, mass_ratio, size_ratio, alpha12``. ``impurity_particles`` defaults to
+    (``alpha12=None``: α12 = α; ``size_ratio`` default 1, ``model`` default ``"gk"``). ``system``: a
+    :class:`~jaxcouette.system.System` in place of ``alpha, model, mass_ratio, size_ratio, alpha12``
+    (a keyword given as well must equal the system's value, else ValueError naming both:
+    :func:`jaxcouette.system.resolve`). ``impurity_particles`` defaults to
     ``particles``. ``drag`` defaults to "needed by the parameters" (False only for an elastic run).
     ``collisions``: ``"bgk"`` (the kinetic model) or ``"hard_spheres"`` (inelastic hard spheres;
     ``model`` then fixes only the reduction of the results). ``velocity_histograms``: True (or a
@@ -160,8 +162,8 @@ def _threshold_shear_rate(alpha, model, collisions, initial_temperature):
     return rate
 
 
-def usf(*, alpha=None, shear_rate=None, particles, length=1.0, initial_temperature=1.0, model="gk",
-        dt=0.02, sample_every=2, mass_ratio=None, size_ratio=1.0, alpha12=None, precision="float64",
+def usf(*, alpha=None, shear_rate=None, particles, length=1.0, initial_temperature=1.0, model=None,
+        dt=0.02, sample_every=2, mass_ratio=None, size_ratio=None, alpha12=None, precision="float64",
         drag=None, collisions="bgk", cells=None, system=None, velocity_histograms=None):
     """Homogeneous Lees–Edwards uniform shear flow (docs/theory.md §9.6): ``(Scene, Params)``, in
     simulation units (``shear_rate`` = du_x/dy in 1/time, ``dt`` in collision times).

@@ -100,8 +100,8 @@ class HCSResult(NamedTuple):
     params: Any = None
 
 
-def homogeneous_cooling(*, alpha=None, particles, collisions="hard_spheres", mass_ratio=None, size_ratio=1.0,
-                        alpha12=None, impurity_particles=None, dt=0.02, cells=None, model="gk",
+def homogeneous_cooling(*, alpha=None, particles, collisions="hard_spheres", mass_ratio=None, size_ratio=None,
+                        alpha12=None, impurity_particles=None, dt=0.02, cells=None, model=None,
                         precision="float64", system=None, velocity_histograms=None):
     r"""The HCS box: ``(Scene, Params)`` for :func:`~jaxcouette.dsmc.simulate` (reduce the result
     with :func:`measure_hcs`). The keywords are those of :func:`run_hcs`; ``alpha``, ``dt`` may
@@ -175,8 +175,8 @@ def measure_hcs(result) -> HCSResult:
 
 
 def run_hcs(*, alpha=None, particles, steps, key, collisions="hard_spheres", mass_ratio=None,
-            size_ratio=1.0, alpha12=None, impurity_particles=None, transient=None, blocks=None,
-            dt=0.02, cells=None, model="gk", chunk_steps=2000, precision="float64",
+            size_ratio=None, alpha12=None, impurity_particles=None, transient=None, blocks=None,
+            dt=0.02, cells=None, model=None, chunk_steps=2000, precision="float64",
             tables=None, system=None, devices=None, checkpoint=None, checkpoint_every_steps=None,
             checkpoint_every_seconds=None, velocity_histograms=None, progress=None,
             return_result=False) -> HCSResult:

@@ -561,41 +561,23 @@ def compare_with_theory(m: Measurement, *, rule="default") -> TheoryComparison:
     """The theory at the measured shear rate of each member (docs/theory.md §9.3.6), and the error of
     DSMC − theory.
 
-    The theory (``jaxcouette.solve_gas``; ``solve_impurity`` per impurity species, with the run's
-    α, α12, μ, ω and model) is evaluated at the measured a *and at every jackknife replicate's a*,
-    so ``difference_err`` is the correlation-aware error of θ − θ_th(a) from the pseudo-values of
-    the replicates θ_b − θ_th(a_b): it contains the uncertainty of a and its correlation with θ.
-    Points below the critical a_c of the theory are NaN."""
-    import jax.numpy as jnp
+    The theory (:func:`jaxcouette.theory_at` at the run's :attr:`Measurement.systems`: α, model,
+    and per tracer species α12, μ, ω) is evaluated at the measured a *and at every jackknife
+    replicate's a*, so ``difference_err`` is the correlation-aware error of θ − θ_th(a) from the
+    pseudo-values of the replicates θ_b − θ_th(a_b): it contains the uncertainty of a and its
+    correlation with θ. Points below the critical a_c of the theory are NaN."""
+    from ..theory import theory_at
 
-    from ..gas import solve_gas
-    from ..impurity import solve_impurity
-
-    if m.scene is not None and m.scene.scalar_tracer:  # work with the species axis, drop it at the end
-        m1 = _with_species_axis(m)
-        c = compare_with_theory(dataclasses.replace(m1, scene=dataclasses.replace(m.scene, scalar_tracer=False)),
-                                rule=rule)
-        sq = lambda d: {k: (v[..., 0] if k in IMPURITY_FIELDS else v) for k, v in d.items()}  # noqa: E731
-        return TheoryComparison(sq(c.measured), sq(c.theory), sq(c.difference_err))
     lead = len(m.ensemble_shape)
-    model = m.scene.model
     reps = m.replicates
     a_all = np.concatenate([np.asarray(m.a)[..., None], np.moveaxis(reps["a"], lead, -1)], axis=-1)
-    alpha = np.asarray(m.params.alpha)[..., None]
-    g = solve_gas(jnp.asarray(a_all), alpha=jnp.asarray(alpha), model=model, rule=rule, errors="nan")
-    th = {"gamma": np.asarray(g.gamma), **{k: np.asarray(getattr(g, k)) for k in GAS_FIELDS[2:]}}
-    T = np.shape(m.chi)[-1]
-    if T:
-        p = m.params
-        exp = lambda x: jnp.asarray(np.asarray(x)[..., None, :])  # noqa: E731  (ens, 1, T)
-        imp = solve_impurity(jnp.asarray(a_all)[..., None], alpha=jnp.asarray(alpha)[..., None],
-                             alpha12=exp(p.alpha12), mass_ratio=exp(p.mass_ratio),
-                             size_ratio=exp(p.size_ratio), model=model, rule=rule, errors="nan")
-        th.update({k: np.asarray(getattr(imp, k)) for k in IMPURITY_FIELDS})
+    th = theory_at(a_all, system=m.systems if lead else m.system, rule=rule).fields()
+    keys = GAS_FIELDS[1:] + (IMPURITY_FIELDS if m.scene.n_impurities else ())
+    species = bool(m.scene.n_impurities) and not m.scene.scalar_tracer
     measured, theory, err = {}, {}, {}
-    for k, v in th.items():
-        v = np.asarray(v, dtype=float)
-        if k in IMPURITY_FIELDS:  # (..., B+1, T): replicate axis before the species axis
+    for k in keys:
+        v = np.asarray(th[k], dtype=float)
+        if k in IMPURITY_FIELDS and species:  # (..., B+1, T): replicate axis before the species axis
             full, rep = v[..., 0, :], np.moveaxis(v[..., 1:, :], -2, lead)
         else:
             full, rep = v[..., 0], np.moveaxis(v[..., 1:], -1, lead)

@@ -304,22 +304,14 @@ def common_system(systems, what="the ensemble members"):
 
 
 def physics_keywords(system, alpha, model, mass_ratio, size_ratio, alpha12):
-    """(alpha, model, mass_ratio, size_ratio, alpha12) from a :class:`~jaxcouette.system.System`
-    or from the separate keywords (not both)."""
-    if system is None:
-        if alpha is None:
-            raise ValueError("alpha: give the gas restitution alpha in (0, 1] (or system=System(...))")
-        return alpha, model, mass_ratio, size_ratio, alpha12
-    from ..system import System
+    """(alpha, model, mass_ratio, size_ratio, alpha12) of a DSMC entry point from the keywords
+    (None: the default, ``model="gk"``, ``size_ratio=1``) or from a
+    :class:`~jaxcouette.system.System` by the package's one rule (:func:`jaxcouette.system.resolve`:
+    a keyword given as well must equal the system's value, else ValueError naming both)."""
+    from ..system import resolve
 
-    if not isinstance(system, System):
-        raise ValueError(f"system must be a jaxcouette.system.System, got {type(system).__name__}")
-    given = [k for k, v, d in (("alpha", alpha, None), ("model", model, "gk"), ("mass_ratio", mass_ratio, None),
-                               ("size_ratio", size_ratio, 1.0), ("alpha12", alpha12, None))
-             if v is not d and not (isinstance(v, (int, float, str)) and v == d)]
-    if given:
-        raise ValueError(f"system= already fixes {', '.join(given)}: give either system or those keywords")
-    if system.alpha is None:
-        raise ValueError("system: the DSMC needs the restitution alpha (the system gives only z)")
-    return (system.alpha, system.model, system.mass_ratio, system.size_ratio if system.tracers else 1.0,
-            system.alpha12)
+    kw = resolve(system, "the DSMC", require=("alpha",), alpha=alpha, model=model, mass_ratio=mass_ratio,
+                 size_ratio=size_ratio, alpha12=alpha12)
+    if kw["alpha"] is None:
+        raise ValueError("alpha: give the gas restitution alpha in (0, 1] (or system=System(...))")
+    return kw["alpha"], kw["model"], kw["mass_ratio"], kw["size_ratio"], kw["alpha12"]

@@ -1,11 +1,11 @@
 """Theory curves at a fit and the residual plot (matplotlib only here)."""
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
-from ..gas import solve_gas
 from ..models import CollisionModel, get_model
+from ..system import System
+from ..theory import theory_at
 from .api import FitResult
 from .data import as_data
 
@@ -17,7 +17,7 @@ def model_curves(result_or_params, a, *, alpha=None, alpha12=None, z=None, mass_
     ``result_or_params``: a :class:`FitResult` (its complete parameter set ``values`` and its
     model) or a params dict; missing entries come from the keyword arguments (α12 defaults to α;
     with a preset model α = 1 − 2z/ρ when only z is known). Returns a dict with ``gamma`` and
-    optionally ``chi`` (NaN where the theory has no solution).
+    optionally ``chi`` (NaN where the theory has no solution), from :func:`jaxcouette.theory_at`.
     """
     if isinstance(result_or_params, FitResult):
         p = {k: v for k, v in (result_or_params.values or result_or_params.params).items() if v is not None}
@@ -30,18 +30,16 @@ def model_curves(result_or_params, a, *, alpha=None, alpha12=None, z=None, mass_
     zz = p.get("z", z) if al is None else None
     al_imp = al
     if al is None and zz is not None and isinstance(m, CollisionModel):
-        al_imp = 1.0 - 2.0 * float(zz) / m.rho
+        al_imp = m.alpha(float(zz))
     a12 = p.get("alpha12", alpha12 if alpha12 is not None else al_imp)
     mu = p.get("mass_ratio", mass_ratio)
     om = p.get("size_ratio", size_ratio)
-    a = jnp.asarray(a, dtype=float)
-    gas = solve_gas(a, alpha=al, z=zz, model=model, rule=rule, errors="nan")
-    out = {"gamma": np.asarray(gas.gamma)}
+    a = np.asarray(a, dtype=float)
+    gas = System(alpha=al, z=None if zz is None else float(zz), model=model)
+    out = {"gamma": np.asarray(theory_at(a, system=gas, rule=rule).gas.gamma)}
     if mu is not None and al_imp is not None:
-        from ..impurity import solve_impurity
-
-        out["chi"] = np.asarray(solve_impurity(a, alpha=al_imp, alpha12=a12, mass_ratio=mu, size_ratio=om,
-                                               model=model, rule=rule, errors="nan").chi)
+        imp = System.of(alpha=al_imp, alpha12=a12, mass_ratio=float(mu), size_ratio=om, model=model)
+        out["chi"] = np.asarray(theory_at(a, system=imp, rule=rule).impurity.chi)
     return out
 
 
@@ -55,11 +53,11 @@ def plot_fit(result, data, path, *, title=None, dpi=130):
     the theory at the estimate and the profiled true shear rates; below the pulls
     :math:`\tilde r/\sqrt{S_{jj}}` with the ±1, ±2 bands. Points on the γ < 0 branch are drawn
     open, their pulls annotated with the ambiguity A. The title gives χ², the degrees of freedom and the
-    p-value. Object-API matplotlib (:func:`jaxcouette.figures.new_figure`). Returns the path.
+    p-value. Object-API matplotlib (:func:`jaxcouette.plotting.new_figure`). Returns the path.
     """
     import pathlib
 
-    from ..figures import new_figure
+    from ..plotting import new_figure
 
     d = as_data(data)
     a = np.asarray(d.a, float)

@@ -15,8 +15,10 @@ theory (docs/theory.md §2, §4, §5.2, §7.3), so that agreement is evidence an
 The impurity laws β(χ), z₁(χ), τ(χ) are those of the collision-model family of docs/theory.md §2, labelled by
 ρ = (8√π/3)/K (``rho=1``: preset "gk", ``rho=5/3``: "viscosity").
 
-Needs the ``test`` extra (``pip install jaxcouette[test]``: mpmath, scipy). Imports are lazy, so
-``import jaxcouette`` never pulls them in.
+Needs the ``test`` extra (``pip install jaxcouette[test]``: mpmath, scipy). Not part of the
+package: the tests import it as ``reference`` (tests/conftest.py puts this directory on ``sys.path``),
+the benchmarks likewise (benchmarks/common.py), and it runs as a plain module file (the SciPy variant
+of benchmarks/first_result.py).
 """
 from __future__ import annotations
 
