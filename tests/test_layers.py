@@ -178,20 +178,22 @@ def _cycles(edges):
         if v not in index:
             visit(v)
     out = []
-    for comp in comps:  # a path through the component back to its start
+    for comp in comps:  # the shortest cycle through the component's first module (breadth first)
         start = min(comp)
-        path, seen = [start], {start}
-        while True:
-            nxt = sorted(w for w in edges.get(path[-1], {}) if w in comp)
-            back = [w for w in nxt if w == start]
-            if back and len(path) > 1:
-                break
-            fresh = [w for w in nxt if w not in seen]
-            if not fresh:
-                break
-            path.append(fresh[0])
-            seen.add(fresh[0])
-        out.append((comp, path))
+        prev, queue, end = {start: None}, [start], None
+        while queue and end is None:
+            v = queue.pop(0)
+            for w in sorted(edges.get(v, {})):
+                if w == start:
+                    end = v
+                    break
+                if w in comp and w not in prev:
+                    prev[w] = v
+                    queue.append(w)
+        path = [end]
+        while prev[path[-1]] is not None:
+            path.append(prev[path[-1]])
+        out.append((comp, path[::-1]))
     return out
 
 
