@@ -289,3 +289,20 @@ def test_fit_and_simulate_with_a_system_file_are_the_runs_with_flags(tmp_path, c
     r0, r1 = (json.loads((tmp_path / f"r{i}.json").read_text())["results"] for i in range(2))
     assert r0 == r1  # the same run, bit for bit
     capsys.readouterr()
+
+
+@pytest.mark.slow  # the figures' theory twice, and a tiny comparison twice
+def test_figures_and_compare_with_the_seed_system_are_the_defaults(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from jaxcouette.comparison import compare_hard_spheres
+
+    seed = tmp_path / "seed.json"
+    seed.write_text(json.dumps(figures.SEED.to_dict()))
+    for name, extra in (("plain", []), ("system", ["--system", str(seed)])):
+        assert cli.main(["figures", "--no-dsmc", "--points", "30", "--out", str(tmp_path / name)] + extra) == 0
+    assert (tmp_path / "plain" / "theory.csv").read_text() == (tmp_path / "system" / "theory.csv").read_text()
+    kw = dict(runs=((12.0, 10.0),), particles=1000, steps=60, figures=False, progress=False, points=20)
+    r0 = compare_hard_spheres(out=tmp_path / "c0", **kw)
+    r1 = compare_hard_spheres(out=tmp_path / "c1", system=figures.SEED, alpha=0.5, **kw)
+    assert r0.rows == r1.rows
+    capsys.readouterr()
