@@ -34,6 +34,7 @@ from .metadata import run_metadata
 from .models import GK, VISCOSITY, CollisionModel, CustomModel, ImpurityRates, impurity_rates, zeta_over_nu
 from .quadrature import LEVELS, GaussLaguerre, LogTrapezoid
 from .result import Result
+from .system import System, Tracer
 
 __all__ = [
     "F0m",
@@ -69,6 +70,8 @@ __all__ = [
     "velocity_marginal",
     "velocity_distribution",
     "velocity_density",
+    "System",
+    "Tracer",
 ]
 
 
@@ -76,6 +79,6 @@ def __getattr__(name):
     # submodules with heavier imports (optax, matplotlib, the simulator) load on first use
     import importlib
 
-    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "reference"):
+    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "reference", "programs"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'jaxcouette' has no attribute {name!r}")

@@ -37,7 +37,7 @@ from ._config import is_concrete
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result
-from .roots import newton_bisect
+from .roots import regula_falsi
 from .trace import a2_of_gamma, slope_at_threshold, threshold_a2
 
 __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_point", "critical_core",
@@ -46,7 +46,7 @@ __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_poin
 # Critical-point scan: geometric grid of gamma in [-G_MAX(z), -G_MIN].
 _SCAN_POINTS = 96
 _G_MIN = 1e-4
-_CRITICAL_NEWTON = 40  # iteration budget of the safeguarded Newton on ∂γ a² = 0 (or a² = 0)
+_CRITICAL_ITERATIONS = 40  # budget of the regula falsi on ∂γ a² = 0 (or a² = 0), after the two ends
 
 
 class CriticalPoint(NamedTuple):
@@ -96,19 +96,21 @@ def _search(z, rule):
     hi_zero = take(g_prev, k)
     hi_min = take(g_prev, jnp.maximum(k - 1, 0))
     hi_min = jnp.where(k >= 2, take(grid, jnp.maximum(k - 2, 0)), hi_min)
-    # One safeguarded Newton iteration serves both cases: on a² = 0 over its sign-change bracket
-    # (kind "zero"), or on the stationarity condition ∂γ a² = 0 over the bracket of the minimum
-    # (kind "min"; ∂γ a² < 0 below γ_c, > 0 above). Newton brings either to rounding level (a
-    # golden-section search on a² itself would stop at ~sqrt(eps) of a flat minimum).
+    # One root search serves both cases: on a² = 0 over its sign-change bracket (kind "zero"), or
+    # on the stationarity condition ∂γ a² = 0 over the bracket of the minimum (kind "min"; ∂γ a² < 0
+    # below γ_c, > 0 above), by regula falsi (Illinois): it needs ∂γ a² but not ∂²γ a² (a Newton
+    # iteration on ∂γ a² = 0 compiled a second-order copy of the Gaussian averages), brings either
+    # to rounding level (a golden-section search on a² itself would stop at ~sqrt(eps) of a flat
+    # minimum), and returns a² at the root from the same evaluation.
     hi = jnp.where(is_zero, hi_zero, hi_min)
     a2_fn = lambda g: a2_of_gamma(g, z, rule)  # noqa: E731
 
     def target(g):
         v, s = jax.jvp(a2_fn, (g,), (jnp.ones_like(g),))
-        return jnp.where(is_zero, v, s)
+        return jnp.where(is_zero, v, s), v
 
-    g_best = newton_bisect(target, lo, hi, 0.5 * (lo + hi), max_iter=_CRITICAL_NEWTON)
-    a2_best = jnp.where(is_zero, 0.0, a2_fn(g_best))
+    g_best, a2_best = regula_falsi(target, lo, hi, max_iter=_CRITICAL_ITERATIONS)
+    a2_best = jnp.where(is_zero, 0.0, a2_best)
     gc = jnp.where(found, g_best, -g_max)
     a2c = jnp.where(is_zero | ~found, 0.0, a2_best)
     elastic = z == 0

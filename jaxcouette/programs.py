@@ -54,24 +54,29 @@ class ProgramCounter:
     """Context manager counting traces, lowerings and backend compilations in its body.
 
     ``with ProgramCounter() as pc: ...`` then ``pc.traces``, ``pc.lowerings``, ``pc.compiles``
-    (counts) and ``pc.seconds`` ({kind: seconds}). A program found in the persistent compilation
-    cache counts as a compile (JAX reports its retrieval as one); a call that reuses a program of
-    this process counts nothing. ``pc.count`` is ``pc.compiles``.
+    (counts) and ``pc.times`` ({"traces", "lowerings", "compiles": seconds}). A program found in
+    the persistent compilation cache counts as a compile (JAX reports its retrieval as one); a call
+    that reuses a program of this process counts nothing. ``pc.count`` is ``pc.compiles`` and
+    ``pc.seconds`` the compile seconds (the DSMC's ``CompileCounter`` is this class).
     """
 
     def __init__(self):
         self.traces = self.lowerings = self.compiles = 0
-        self.seconds = {"traces": 0.0, "lowerings": 0.0, "compiles": 0.0}
+        self.times = {"traces": 0.0, "lowerings": 0.0, "compiles": 0.0}
 
     @property
     def count(self) -> int:
         return self.compiles
 
+    @property
+    def seconds(self) -> float:
+        return self.times["compiles"]
+
     def _listener(self, event, duration, **kwargs):
         kind = _EVENTS.get(event)
         if kind is not None:
             setattr(self, kind, getattr(self, kind) + 1)
-            self.seconds[kind] += duration
+            self.times[kind] += duration
 
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self._listener)

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-__all__ = ["newton_bisect", "golden_min", "implicit_root"]
+__all__ = ["newton_bisect", "regula_falsi", "golden_min", "implicit_root"]
 
 
 def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300, ftol=0.0, accept=1e-9,
@@ -86,6 +86,62 @@ def newton_bisect(f, lo, hi, x0, *, max_iter=60, rtol=4e-16, atol=1e-300, ftol=0
              jnp.zeros(x0.shape, jnp.int32))
     out = lax.while_loop(cond, body, state)
     return (out[1], out[6]) if return_iterations else out[1]
+
+
+def regula_falsi(f, lo, hi, *, max_iter=60, rtol=4e-16, atol=1e-300):
+    """Root of the increasing function ``f`` in ``[lo, hi]`` (``f(lo) <= 0 <= f(hi)`` assumed) by
+    the Illinois variant of regula falsi: no derivative of ``f``, superlinear (order ≈ 1.44).
+
+    ``f(x) -> (value, aux)``: ``aux`` (an array shaped like x, e.g. another function of x from the
+    same evaluation) is carried along for the point returned. The two ends are evaluated in the first two iterations, so ``f`` has one call
+    site in the program (one copy of its code). Elementwise on arrays (the loop runs until every
+    element has stopped: the bracket or the step below ``rtol*|x| + atol``, or ``f(x) == 0``).
+
+    Returns ``(x, aux)`` at the evaluated point of smallest ``|f|``. Bracket violations are not
+    detected here; callers check.
+    """
+    lo, hi = jnp.broadcast_arrays(jnp.asarray(lo, dtype=float), jnp.asarray(hi, dtype=float))
+    aux0 = jnp.zeros_like(lo)
+    inf = jnp.full_like(lo, jnp.inf)
+
+    def cond(s):
+        return (s["i"] < max_iter + 2) & jnp.any(~s["done"])
+
+    def body(s):
+        i = s["i"]
+        x = jnp.where(i == 0, s["lo"], jnp.where(i == 1, s["hi"], s["x"]))
+        fx, ax = f(x)
+        first, second, later = i == 0, i == 1, i >= 2
+        flo = jnp.where(first, fx, s["flo"])
+        fhi = jnp.where(second, fx, s["fhi"])
+        lo, hi, side = s["lo"], s["hi"], s["side"]
+        below, above = later & (fx < 0), later & (fx > 0)
+        # Illinois: halve the value at the end that stays twice in a row
+        fhi = jnp.where(below & (side < 0), 0.5 * fhi, fhi)
+        flo = jnp.where(above & (side > 0), 0.5 * flo, flo)
+        lo, flo = jnp.where(below, x, lo), jnp.where(below, fx, flo)
+        hi, fhi = jnp.where(above, x, hi), jnp.where(above, fx, fhi)
+        side = jnp.where(below, -1, jnp.where(above, 1, side))
+        better = jnp.abs(fx) < s["best_f"]
+        best_x = jnp.where(better, x, s["best_x"])
+        best_aux = jnp.where(better, ax, s["best_aux"])
+        best_f = jnp.where(better, jnp.abs(fx), s["best_f"])
+        den = fhi - flo
+        nxt = jnp.where(den != 0, (lo * fhi - hi * flo) / jnp.where(den != 0, den, 1.0), 0.5 * (lo + hi))
+        nxt = jnp.where(jnp.isfinite(nxt) & (nxt > lo) & (nxt < hi), nxt, 0.5 * (lo + hi))
+        tol = rtol * jnp.abs(best_x) + atol
+        stop = later & ((fx == 0) | ~(hi - lo > tol) | ~(jnp.abs(nxt - x) > tol))
+        keep = s["done"]
+        sel = lambda new, old: jnp.where(keep, old, new)  # noqa: E731
+        return dict(i=i + 1, lo=sel(lo, s["lo"]), hi=sel(hi, s["hi"]), flo=sel(flo, s["flo"]), fhi=sel(fhi, s["fhi"]),
+                    side=sel(side, s["side"]), x=sel(nxt, s["x"]), best_x=sel(best_x, s["best_x"]),
+                    best_f=sel(best_f, s["best_f"]),
+                    best_aux=sel(best_aux, s["best_aux"]), done=keep | stop)
+
+    s0 = dict(i=jnp.asarray(0), lo=lo, hi=hi, flo=inf, fhi=inf, side=jnp.zeros(lo.shape, jnp.int32),
+              x=0.5 * (lo + hi), best_x=0.5 * (lo + hi), best_f=inf, best_aux=aux0, done=jnp.zeros(lo.shape, bool))
+    out = lax.while_loop(cond, body, s0)
+    return out["best_x"], out["best_aux"]
 
 
 def golden_min(f, lo, hi, *, iters=64):

@@ -16,7 +16,8 @@ axis).
 Who carries it: a DSMC :class:`~jaxcouette.dsmc.Scene` holds the canonical model and the tracer
 layout (static), its :class:`~jaxcouette.dsmc.Params` the values; ``SimulationResult.system`` and
 ``Measurement.system`` give it back (``.systems``: one per ensemble member), and
-``Measurement.to_fit_data`` checks it before data of several runs are fitted together.
+``fit.FitData.from_measurements`` checks it before data of several runs are fitted together and
+carries it into the fit (``FitData.system``), so a fit needs no keyword the runs already fixed.
 """
 from __future__ import annotations
 

@@ -536,39 +536,39 @@ def test_measurement_carries_its_system_and_the_numpy_shapes(two_tracers, ens_m)
         ens_m.system
 
 
-def test_measurement_to_fit_data_on_real_runs(two_tracers, ens_m):
-    """Measurement -> FitData on real runs: the chosen tracer by index or mass ratio, its μ and ω
-    set, values and covariances those of the measurement; mixtures of systems refused by name."""
+def test_measurements_to_fit_data_on_real_runs(two_tracers, ens_m):
+    """Measurement -> FitData (FitData.from_measurements, the one route) on real runs: the chosen
+    tracer by index or mass ratio, its μ and ω set, values and covariances those of the measurement,
+    the runs' System carried; mixtures of systems refused by name."""
     from jaxcouette.fit import FitData
 
     m = two_tracers
-    d = m.to_fit_data(tracer=1)
+    d = FitData.from_measurements(m, tracer=1)
     assert isinstance(d, FitData) and d.mass_ratio == 0.5 and d.size_ratio == 1.0
+    assert d.system == m.system.select(1) and d.system.tracers[0].alpha12 == 0.5
     np.testing.assert_array_equal(d.a, m.a)
     np.testing.assert_array_equal(d.chi, m.chi[:, 1])
     np.testing.assert_array_equal(d.cov_a_chi, m.cov_a_chi[:, 1])
     np.testing.assert_array_equal(d.cov_gamma_chi, m.cov_gamma_chi[:, 1])
     np.testing.assert_array_equal(d.cov_a_gamma, m.cov_a_gamma)
-    assert m.system.select(1).alpha12 == 0.5 and not d.notes
-    e = m.to_fit_data(tracer=0.5)
+    assert not d.notes
+    e = FitData.from_measurements(m, tracer=0.5)
     assert all(np.array_equal(getattr(d, k), getattr(e, k)) for k in ("a", "chi", "chi_err"))
     with pytest.raises(ValueError, match=r"2 tracer species \(mass ratios \[2.0, 0.5\]\)"):
-        m.to_fit_data()
+        FitData.from_measurements(m)
     with pytest.raises(ValueError, match="tracer=3: the system's tracer mass ratios"):
-        m.to_fit_data(tracer=3.0)
-    gas = m.to_fit_data(observables=("gamma",))
-    assert gas.chi is None and gas.mass_ratio is None and gas.a.shape == (2,)
+        FitData.from_measurements(m, tracer=3.0)
+    with pytest.raises(ValueError, match=r"mass_ratio=2 but the measurements were run with mass_ratio = 0.5"):
+        FitData.from_measurements(m, tracer=1, mass_ratio=2.0)
+    gas = FitData.from_measurements(m, observables=("gamma",))
+    assert gas.chi is None and gas.mass_ratio is None and gas.a.shape == (2,) and gas.system == m.system.gas()
     # several runs of one system concatenate; another system is refused, naming what differs
-    both = dsmc.fit_data([m.member(0), m], tracer=2.0)
+    both = FitData.from_measurements([m.member(0), m], tracer=2.0)
     assert both.a.shape == (3,) and both.mass_ratio == 2.0
     with pytest.raises(ValueError, match=r"member 1 is another physical system than .* member 0 \(alpha"):
-        ens_m.to_fit_data()
+        FitData.from_measurements(ens_m)
     with pytest.raises(ValueError, match=r"alpha \(1.0 vs 0.5\)"):
-        dsmc.fit_data([m.member(0), ens_m.member(1)], tracer=0)
-    # the fit's own entry point reads the real Measurement the same way
-    f = FitData.from_measurements(m, tracer=0.5)
-    np.testing.assert_array_equal(f.chi, d.chi)
-    assert f.mass_ratio == 0.5
+        FitData.from_measurements([m.member(0), ens_m.member(1)], tracer=0)
 
 
 # ---------------------------------------------------------------------------- float32 particles

@@ -413,6 +413,51 @@ def test_from_measurements_then_fit(impurity_truth):
     assert np.all(np.isfinite(r.pulls)) and r.pulls.shape == (5, 2)
 
 
+def test_the_data_system_decides_the_model_and_the_fixed_values(impurity_truth):
+    """FitData.system (e.g. of DSMC runs): the fit takes the model and every value it does not fit
+    from it, with no keyword; a keyword that contradicts it raises naming both values."""
+    g, chi = impurity_truth  # theory at alpha = 0.6, alpha12 = 0.8, mu = 2, gk (impurity_truth)
+    sysm = jc.System.of(alpha=0.6, alpha12=0.8, mass_ratio=2.0, model="gk")
+    base = dict(a=A_IMP, gamma=g, gamma_err=0.005 * np.abs(g), chi=chi, chi_err=np.full(len(A_IMP), 0.005))
+    with_system = FitData(**base, system=sysm)  # no mass_ratio field: the system's tracer gives it
+    r = fit_restitution(with_system, params=("alpha12",), intervals=False)
+    ref = fit_restitution(FitData(**base, mass_ratio=2.0), params=("alpha12",), alpha=0.6, model="gk",
+                          intervals=False)
+    assert r.params == ref.params and r.loss == ref.loss and r.model == "gk"
+    assert r.system == jc.System.of(alpha=0.6, alpha12=r.params["alpha12"], mass_ratio=2.0)
+    # system= for data without one: the same
+    assert fit_restitution(FitData(**base), system=sysm, params=("alpha12",), intervals=False).params == r.params
+    with pytest.raises(ValueError, match=r"model='viscosity' contradicts the data's system \(model = 'gk'\)"):
+        fit_restitution(with_system, params=("alpha12",), model="viscosity", intervals=False)
+    with pytest.raises(ValueError, match=r"alpha=0.5 contradicts the data's system \(alpha = 0.6\)"):
+        fit_restitution(with_system, params=("alpha12",), alpha=0.5, intervals=False)
+    with pytest.raises(ValueError, match=r"data.mass_ratio=3.0 contradicts the data's system \(mass_ratio = 2.0\)"):
+        fit_restitution(FitData(**base, mass_ratio=3.0, system=sysm), params=("alpha12",), intervals=False)
+    with pytest.raises(ValueError, match=r"system= contradicts the data's system \(alpha \(0.5 vs 0.6\)"):
+        fit_restitution(with_system, system=jc.System.of(alpha=0.5, mass_ratio=2.0), params=("alpha12",))
+    with pytest.raises(ValueError, match="system must be a jaxcouette.System"):
+        FitData(**base, system="gk")
+
+
+@pytest.mark.slow  # two DSMC runs (~1 min on 2 cores)
+def test_a_viscosity_dsmc_run_is_fitted_with_its_own_preset():
+    """Issue 24: DSMC runs with model="viscosity" -> FitData.from_measurements -> fit_restitution with
+    no keyword fits the viscosity preset (it used to fit "gk" without a word: alpha 0.511, chi2 154/3);
+    the run's system is carried, a contradicting model raises."""
+    from jaxcouette import dsmc
+
+    m = dsmc.run_couette(alpha=0.6, model="viscosity", wall_speed=[14.0, 20.0], length=8.0, particles=4000,
+                         steps=3000, mass_ratio=2.0, key=1)
+    data = FitData.from_measurements(m)
+    assert data.system == m.system and data.system.model == "viscosity"
+    r = fit_restitution(data, params=("alpha",), intervals=False)
+    assert r.model == "viscosity" and r.converged
+    assert abs(r.params["alpha"] - 0.6) < 4 * r.stderr["alpha"], (r.params, r.stderr)
+    assert r.p_value > 1e-3, r.loss
+    with pytest.raises(ValueError, match=r"model='gk' contradicts the data's system \(model = 'viscosity'\)"):
+        fit_restitution(data, params=("alpha",), model="gk")
+
+
 # ----------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("kw, text", [
     (dict(gamma=np.ones(5)), r"data\.gamma has 5 values but data\.a has 6"),

@@ -124,7 +124,7 @@ def test_a_fresh_process_traces_none_of_the_solver_programs(tmp_path):
         with ProgramCounter() as pc:
             g = float(jc.solve_gas(1.2, alpha=0.5).gamma)
             c = float(jc.solve_impurity(1.2, alpha=0.5, mass_ratio=2.0, model="viscosity").chi)
-        print(json.dumps(dict(g=g, c=c, traces=pc.traces, seconds=pc.seconds["traces"])))
+        print(json.dumps(dict(g=g, c=c, traces=pc.traces, seconds=pc.times["traces"])))
     """)
     import json
     import os

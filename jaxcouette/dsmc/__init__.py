@@ -68,7 +68,7 @@ from .diagnostics import Throughput, throughput
 from .errors import ShortRunWarning
 from .hcs import HCSResult, homogeneous_cooling, measure_hcs, run_hcs, sonine_a2, sonine_zeta_star
 from .measure import (GAS_FIELDS, IMPURITY_FIELDS, Jackknife, Measurement, RunInfo, TheoryComparison,
-                      cell_moments, compare_with_theory, fit_data, jackknife, measure, profiles)
+                      cell_moments, compare_with_theory, jackknife, measure, profiles)
 from .params import Params, make_params, physics_keywords, wall_keywords
 from .results import SimulationResult, load_result
 from .run import member_keys, resume, simulate
@@ -83,7 +83,7 @@ __all__ = [
     "GAS_FIELDS", "IMPURITY_FIELDS", "measure", "profiles", "cell_moments", "jackknife",
     "TheoryComparison", "compare_with_theory", "run_couette", "run_usf",
     "HardSpheres", "HS_CROSS_SECTION", "HCSResult", "run_hcs", "homogeneous_cooling", "measure_hcs",
-    "sonine_a2", "sonine_zeta_star", "System", "Tracer", "fit_data", "ShortRunWarning", "wall_keywords",
+    "sonine_a2", "sonine_zeta_star", "System", "Tracer", "ShortRunWarning", "wall_keywords",
 ]
 
 

@@ -49,7 +49,7 @@ from . import errors as _errors
 from .histograms import reduce_histograms
 
 __all__ = ["GAS_FIELDS", "IMPURITY_FIELDS", "Measurement", "RunInfo", "Jackknife", "TheoryComparison",
-           "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory", "fit_data"]
+           "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory"]
 
 GAS_FIELDS = ("a", "gamma", "eta", "N", "M", "Pyy", "kappa", "phi")
 IMPURITY_FIELDS = ("chi", "eta1", "N1", "M1", "Pyy1", "kappa1", "phi1")
@@ -142,10 +142,6 @@ class Measurement:
         from .params import common_system
 
         return common_system(self.systems)
-
-    def to_fit_data(self, *, tracer=None, observables=None):
-        """This measurement as :class:`jaxcouette.fit.FitData` (see :func:`fit_data`)."""
-        return fit_data(self, tracer=tracer, observables=observables)
 
     def covariance(self, x, y):
         """Covariance of fields ``x`` and ``y`` from the block replicates, by the analysis of the
@@ -613,82 +609,3 @@ def _with_species_axis(m: Measurement) -> Measurement:
     for k in IMPURITY_FIELDS:
         reps[k] = np.asarray(reps[k])[..., None]
     return dataclasses.replace(m, replicates=reps, **vals)
-
-
-def fit_data(measurements, *, tracer=None, observables=None):
-    r"""DSMC Couette measurement(s) as one :class:`jaxcouette.fit.FitData` (built with its public
-    constructor): the measured a, γ, χ with their errors and the a–γ, a–χ, γ–χ covariances of
-    every member of every measurement, flattened.
-
-    Args:
-        measurements: a :class:`Measurement` or a list of them (walls, not Lees–Edwards: a USF box
-            has no γ to fit). They must all be the same physical system (:attr:`Measurement.system`:
-            α, model, and the chosen tracer's μ, ω, α12; with ``observables=("gamma",)`` only the
-            gas): otherwise ValueError naming what differs.
-        tracer: the tracer species, by index or by mass ratio (needed when a run has several).
-        observables: subset of ``("gamma", "chi")`` (default: both when the runs have a tracer).
-
-    Returns:
-        FitData with ``mass_ratio``, ``size_ratio`` of the tracer (α, α12 and the model that
-        ``fit_restitution`` needs for what is not fitted are ``Measurement.system``'s).
-    """
-    from ..fit import FitData
-
-    items = list(measurements) if isinstance(measurements, (list, tuple)) else [measurements]
-    if not items:
-        raise ValueError("measurements is empty: pass one DSMC Measurement or a list of them")
-    for i, m in enumerate(items):
-        if not isinstance(m, Measurement) or m.scene is None:
-            raise ValueError(f"measurements[{i}] is not a dsmc.Measurement (got {type(m).__name__})")
-        if m.scene.lees_edwards:
-            raise ValueError(f"measurements[{i}] is a Lees–Edwards (USF) run: only Couette runs have a γ(a) to fit")
-    has_tracer = all(m.scene.n_impurities for m in items)
-    keep = (("gamma", "chi") if has_tracer else ("gamma",)) if observables is None else tuple(observables)
-    for o in keep:
-        if o not in ("gamma", "chi"):
-            raise ValueError(f"observables must be a subset of ('gamma', 'chi'), got {o!r}")
-    if not keep:
-        raise ValueError("observables: nothing to fit (give 'gamma' and/or 'chi')")
-    if "chi" in keep and not has_tracer:
-        raise ValueError("observables: 'chi' needs tracer species in every measurement")
-    # one system per member, the chosen tracer selected; all must agree
-    systems, cols = [], {k: [] for k in ("a", "a_err", "gamma", "gamma_err", "chi", "chi_err",
-                                         "cov_a_gamma", "cov_a_chi", "cov_gamma_chi")}
-    for i, m in enumerate(items):
-        sysm = m.systems
-        j = None
-        if "chi" in keep:
-            T = sysm[0].n_tracers
-            if tracer is None and T > 1:
-                raise ValueError(f"measurements[{i}] has {T} tracer species (mass ratios "
-                                 f"{[t.mass_ratio for t in sysm[0].tracers]}): pass tracer=<index or mass ratio>")
-            j = sysm[0].tracer_index(0 if tracer is None else tracer)
-            systems += [(f"measurements[{i}]" + (f" member {e}" if m.ensemble_shape else ""),
-                         s.select(j)) for e, s in enumerate(sysm)]
-        else:
-            systems += [(f"measurements[{i}]" + (f" member {e}" if m.ensemble_shape else ""), s.gas())
-                        for e, s in enumerate(sysm)]
-        mm = m if not m.scene.scalar_tracer else _with_species_axis(m)
-        flat = lambda v: np.asarray(v, dtype=float).reshape(-1)  # noqa: E731
-        cols["a"].append(flat(mm.a))
-        cols["a_err"].append(flat(mm.a_err))
-        if "gamma" in keep:
-            for k in ("gamma", "gamma_err", "cov_a_gamma"):
-                cols[k].append(flat(getattr(mm, k)))
-        if "chi" in keep:
-            for k in ("chi", "chi_err", "cov_a_chi"):
-                cols[k].append(flat(np.asarray(getattr(mm, k))[..., j]))
-            if "gamma" in keep:
-                cols["cov_gamma_chi"].append(flat(np.asarray(mm.cov_gamma_chi)[..., j]))
-    name0, s0 = systems[0]
-    for name, s in systems[1:]:
-        diff = s.differences(s0)  # values: (this one vs the first)
-        if diff:
-            raise ValueError(f"{name} is another physical system than {name0} ({'; '.join(diff)}): "
-                             "fit measurements of one system together")
-    out = {k: (np.concatenate(v) if v else None) for k, v in cols.items()}
-    t = s0.tracers[0] if "chi" in keep else None
-    return FitData(a=out["a"], a_err=out["a_err"], gamma=out["gamma"], gamma_err=out["gamma_err"],
-                   chi=out["chi"], chi_err=out["chi_err"], cov_a_gamma=out["cov_a_gamma"],
-                   cov_a_chi=out["cov_a_chi"], cov_gamma_chi=out["cov_gamma_chi"],
-                   mass_ratio=None if t is None else t.mass_ratio, size_ratio=None if t is None else t.size_ratio)

@@ -105,32 +105,40 @@ and per-observable pulls :math:`\tilde r_{ij}/\sqrt{S_{i,jj}}` (:attr:`FitResult
 Algorithm
 ---------
 Optimisation variables q: logistic :math:`\theta = lo + (hi-lo)\sigma(q)` for α, α₁₂ (and z
-with χ data: α ∈ (0, 1)), :math:`\theta = e^q` for μ, ω and the gas-only z. One jittable,
-``vmap``-ped pure function (:mod:`jaxcouette.fit.solve`) runs a ``lax.while_loop``: forward-mode
-Jacobian (``jax.jacfwd``) of the whitened residuals (:func:`likelihood`) at a trial point per
-iteration, then Levenberg–Marquardt :math:`\delta = -(J^TJ + \lambda\,\mathrm{diag}J^TJ)^{-1}J^Tr`
-(optionally preceded by ``adam_steps`` :func:`optax.adam` steps on χ², accepted while they lower
-it; off by default: on the benchmark fit they were 18 of its 24 evaluations and saved none). Trials
-with non-finite residuals (e.g. a point below :math:`a_c` of the trial parameters, where the
-theory has no solution) are rejected like steps that raise χ². Convergence:
-:math:`\max|\delta_{GN}| \le` ``xtol`` or the predicted decrease :math:`\le` ``ftol`` · χ².
+with χ data: α ∈ (0, 1)), :math:`\theta = e^q` for μ, ω and the gas-only z. One compiled,
+pure program (:func:`jaxcouette.fit.solve.fit_program`) runs a ``lax.while_loop`` of
+Levenberg–Marquardt steps :math:`\delta = -(J^TJ + \lambda\,\mathrm{diag}J^TJ)^{-1}J^Tr` for many
+*members* at once (the datasets of a batch, or the trials of the profile-interval searches; a leading
+axis, nothing ``vmap``-ped), optionally preceded by ``adam_steps`` :func:`optax.adam` steps on χ²,
+accepted while they lower it (off by default: on the benchmark fit they were 18 of its 24
+evaluations and saved none). Trials with non-finite residuals (e.g. a point below :math:`a_c` of the
+trial parameters, where the theory has no solution) are rejected like steps that raise χ².
+Convergence: :math:`\max|\delta_{GN}| \le` ``xtol`` or the predicted decrease :math:`\le` ``ftol`` · χ².
 
-Warm starts: the optimiser's state carries the theory's roots (γ, and χ for the impurity) at
-every evaluated shear rate (ξ − h, ξ, ξ + h of every point); each evaluation continues their
-Newton iterations from those of the last accepted point (:func:`jaxcouette.gas.gas_warm`,
-:func:`jaxcouette.impurity.impurity_warm`: the same bracketed Newton, so the same roots and the
-same implicit-function derivatives, in one or two steps instead of a bracket, a start-up scan and
-four to six steps). The first warm start is the concrete domain check at the initial guess (the
-solvers' own programs); the reweighting passes and the profile fits continue from the estimate.
+One evaluation (:mod:`jaxcouette.fit.likelihood`): the roots (γ, and χ for the impurity) at the
+3n shear rates ξ − h, ξ, ξ + h by the solvers' own safeguarded Newton iterations, continued from the
+roots of the last accepted point (:func:`jaxcouette.gas.gamma_root`,
+:func:`jaxcouette.impurity.chi_root`: the same roots, in one or two steps), while the expansion points
+take their foot iterations; then the whitened residuals at the final ξ *with those roots given*,
+and their Jacobian along the F fitted directions only, from the implicit-function theorem at the
+roots (one linearisation of the gas equation and one of the χ equation, with F + 1 tangents each:
+no iteration is differentiated, no derivative of a derivative is formed). The critical point
+(γ_c, a_c) is computed only when a point lies below a_th, once per evaluation; the ambiguity of
+γ < 0 points once per minimisation, at its end. Members that have finished stop costing work: the
+running ones are gathered to the front and evaluated chunk by chunk, finished chunks skipped.
 
 What is compiled: which parameters are free, their bounds, fixed values, all tolerances, the
-errors-in-a method and the model error are *data* of the program, not constants. The number of
-points is padded to a power of two (at least 8) and the batch to a power of two (at most 2×
-waste each, :func:`~jaxcouette.fit.api.fit_bucket`), so one fitting program per data kind (gas /
-impurity), point bucket and batch bucket serves every parameter choice and the reweighting passes,
-and one interval program (:mod:`jaxcouette.fit.intervals`: every dataset, parameter and side of a
-call as the rows of one vmap) the profile-likelihood intervals. A fit is one dispatch per pass;
-its intervals one more.
+errors-in-a method, the model error, which members run — and the collision-frequency preset (its
+ρ; :class:`jaxcouette.models.Laws`) — are *data* of the program, not constants. The number of points
+is padded to a power of two (at least 8) and the members to a power of two with room for the
+2·F interval searches of every dataset (:func:`~jaxcouette.fit.api.member_bucket`), so one program
+per data kind (gas / impurity), number of fitted parameters F and point bucket serves every fit,
+every preset, the first evaluation at the initial guess (the domain check and the first warm start),
+the reweighting passes and all the trials of the profile intervals (:mod:`jaxcouette.fit.intervals`:
+the secant search on the host, each round one call of the same program). A
+:class:`~jaxcouette.models.CustomModel` compiles a program of its own. The program is kept traced on
+disk (:mod:`jaxcouette.programs`) and compiled in the compilation cache (:mod:`jaxcouette.cache`),
+so a fresh process neither traces nor compiles it again.
 
 Modules: :mod:`~jaxcouette.fit.data` (FitData, adapters), :mod:`~jaxcouette.fit.likelihood`,
 :mod:`~jaxcouette.fit.solve` (the optimiser), :mod:`~jaxcouette.fit.intervals`,

@@ -18,7 +18,7 @@ from ..models import CollisionModel, get_model, model_laws
 from ..quadrature import get_rule
 from .data import PARAMS, as_data, check_data, observation_arrays, pad_points, stack_data
 from .intervals import profile_intervals
-from .likelihood import FD_STEP, SLOTS, FitStatic
+from .likelihood import SLOTS, FitStatic
 from .solve import fit_program
 
 
@@ -40,6 +40,9 @@ class FitResult(NamedTuple):
         observables: column names of residuals/pulls/model_values; errors_in_a: the method
             (``"none"`` without ``a_err``); notes: remarks (assumed covariances, reweighting
             passes, intervals at bounds);
+        system: the :class:`~jaxcouette.system.System` at the estimate (the model, the fitted
+            values and the fixed ones; batch: a tuple, one per dataset): ``result.system.theory(a)``
+            is the fitted theory.
         values: the complete parameter set at the estimate, fitted and fixed ({alpha, z} for gas
             data — alpha None when z was fitted —, plus alpha12, mass_ratio, size_ratio with χ
             data); what :func:`model_curves` and :func:`plot_fit` draw.
@@ -66,6 +69,7 @@ class FitResult(NamedTuple):
     errors_in_a: str = "profile"
     notes: tuple = ()
     values: Any = None
+    system: Any = None
 
 
 
@@ -214,16 +218,28 @@ def _phys(theta, st, kind, m):
     return alpha, None, a12, theta[:, 2], theta[:, 3]
 
 
-def _evaluate_concrete(theta, st, kind, m, rule, x):
-    """Theory values (B,n,k), ambiguity and results at shear rates x (B,n), concrete."""
+def _domain_error(bad, theta, st, kind, m, rule, a, batched):
+    """Raise the ValueError naming the points (B, n mask ``bad``) without a solution at the initial
+    parameters, with the reason and a_c from the solvers' own programs (compiled only here)."""
+    from ..result import Result, explain
+
     alpha, z, a12, mu, om = _phys(theta, st, kind, m)
     if kind == "gas":
-        s = solve_gas(x, z=z[:, None], rule=rule, errors="nan")
-        return np.asarray(s.gamma)[..., None], np.asarray(s.ambiguity), np.asarray(s.result), np.asarray(s.a_c)
-    s = solve_impurity(x, alpha=alpha[:, None], alpha12=a12[:, None], mass_ratio=mu[:, None], size_ratio=om[:, None],
-                       model=m, rule=rule, errors="nan")
-    g = np.stack([np.asarray(s.gas.gamma), np.asarray(s.chi)], axis=-1)
-    return g, np.asarray(s.gas.ambiguity), np.asarray(s.result), np.asarray(s.gas.a_c)
+        s = solve_gas(a, z=z[:, None], rule=rule, errors="nan")
+        res, a_c = np.asarray(s.result), np.asarray(s.a_c)
+    else:
+        s = solve_impurity(a, alpha=alpha[:, None], alpha12=a12[:, None], mass_ratio=mu[:, None],
+                           size_ratio=om[:, None], model=m, rule=rule, errors="nan")
+        res, a_c = np.asarray(s.result), np.asarray(s.gas.a_c)
+    bad = bad[:, :a.shape[1]]
+    res = np.where(bad & (res == Result.SUCCESS), Result.MAX_ITERATIONS, res)
+    idx = np.argwhere(bad)
+    pts = ", ".join((f"dataset {i}: " if batched else "") + f"a = {a[i, j]:.6g} (index {j}, a_c = {a_c[i, j]:.6g})"
+                    for i, j in idx[:5])
+    code = Result(int(res[tuple(idx[0])]))
+    raise ValueError(f"data.a: {len(idx)} point(s) have no Couette solution at the initial parameters: {pts} "
+                     f"[{explain(int(code))}; {code.name}]. The theory exists only for "
+                     "a >= a_c(alpha): remove points below a_c or start elsewhere (init=...).")
 
 
 
@@ -278,8 +294,68 @@ _ERRORS_IN_A = ("profile", "effective")
 _AMBIGUITY = ("inflate", "ignore")
 
 
+def _from_system(data_system, system, model, params, alpha, alpha12, z, d, kind):
+    """(model, alpha, alpha12, z, system) of a fit: what the data's :class:`~jaxcouette.system.System`
+    (or ``system=``) fixes, for every value that is not fitted; a keyword that contradicts it raises
+    naming both values (equal values are fine). Fills ``d``'s mass and size ratio from the tracer."""
+    from ..models import canonical_model
+    from ..system import System
+
+    if system is not None and not isinstance(system, System):
+        raise ValueError(f"system must be a jaxcouette.System, got {type(system).__name__}")
+    if system is not None and data_system is not None:
+        diff = system.differences(data_system)
+        if diff:
+            raise ValueError(f"system= contradicts the data's system ({'; '.join(diff)}; system= first)")
+    sysd = system if system is not None else data_system
+    if sysd is None:
+        return ("gk" if model is None else model), alpha, alpha12, z, None
+
+    def clash(name, given, found, where=None):
+        if given is not None and found is not None and not np.allclose(given, found, rtol=1e-12, atol=0):
+            g = np.asarray(given, dtype=float)
+            g = g.reshape(-1)[0] if g.size and np.all(g == g.reshape(-1)[0]) else given
+            raise ValueError(f"{where or name}={show(g)} contradicts the data's system ({name} = {show(found)}); "
+                             f"leave {where or name} out to use the system's, or fit it (params=(..., {name!r}))")
+
+    if model is not None and canonical_model(model) != sysd.model:
+        raise ValueError(f"model={model!r} contradicts the data's system (model = {sysd.model!r}); leave model out "
+                         "to use the system's")
+    model = sysd.model
+    gas_fitted = "alpha" in params or "z" in params
+    if not gas_fitted:
+        if sysd.alpha is not None:
+            clash("alpha", alpha, sysd.alpha)
+            if z is not None:
+                clash("z", z, sysd.z_value)
+            elif alpha is None:
+                alpha = sysd.alpha
+        else:
+            clash("z", z, sysd.z)
+            if alpha is not None:
+                raise ValueError(f"alpha={show(alpha)} given, but the data's system gives z = {sysd.z} (no alpha)")
+            z = sysd.z
+    if kind == "impurity" and sysd.tracers:
+        if sysd.n_tracers != 1:
+            raise ValueError(f"the data's system has {sysd.n_tracers} tracer species: select one "
+                             "(System.select, or FitData.from_measurements(..., tracer=...))")
+        t = sysd.tracers[0]
+        if "alpha12" not in params:
+            clash("alpha12", alpha12, t.alpha12)
+            alpha12 = t.alpha12 if alpha12 is None else alpha12
+        for name in ("mass_ratio", "size_ratio"):
+            if name in params:
+                continue
+            val = getattr(t, name)
+            if d[name] is None:
+                d[name] = np.full(d["a"].shape[0], val)
+            else:
+                clash(name, d[name], val, where=f"data.{name}")
+    return model, alpha, alpha12, z, sysd
+
+
 def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_in_a, foot_iterations, ambiguity,
-         max_ambiguity, intervals, level, maxiter, adam_steps, learning_rate, xtol, ftol, scale_covariance):
+         max_ambiguity, intervals, level, maxiter, adam_steps, learning_rate, xtol, ftol, scale_covariance, system):
     if not jax.config.jax_enable_x64:
         from .._config import X64_MESSAGE, PrecisionError
 
@@ -305,6 +381,8 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
     notes = list(data.notes)
     d = check_data(data, batched)
     kind = "gas" if d["chi"] is None else "impurity"
+    params = (params,) if isinstance(params, str) else tuple(params)
+    model, alpha, alpha12, z, used = _from_system(data.system, system, model, params, alpha, alpha12, z, d, kind)
     params, s0, m = _params(params, kind, model, alpha, alpha12, z, d)
     obs, y, Cyy, cay, a_var, mask, obs_notes, weighted = observation_arrays(d, kind, batched)
     notes += [n for n in obs_notes if n not in notes]
@@ -321,24 +399,6 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
     nb = fit_bucket(n)
     data_arrays = dict(a=pad_points(d["a"], nb), a_var=pad_points(a_var, nb), y=pad_points(y, nb), Cyy=pad_points(Cyy, nb), cay=pad_points(cay, nb),
                        mask=np.concatenate([mask, np.zeros((B, nb - n, mask.shape[-1]))], axis=1))
-    # --- the theory at the initial guess, concrete (the solvers' own programs): the domain check
-    # (a >= a_c, admissible chi) and the first warm start of the root solves at xi - h, xi, xi + h
-    ap = data_arrays["a"]
-    h = FD_STEP * np.maximum(ap, 1e-3)
-    g3, amb3, res3, ac3 = _evaluate_concrete(theta_start, st, kind, m, rule, np.concatenate([ap - h, ap, ap + h], 1))
-    g0, amb0, res0, ac0 = (v[:, nb:nb + n] for v in (g3, amb3, res3, ac3))
-    bad = res0 != 0
-    if np.any(bad):
-        idx = np.argwhere(bad)
-        pts = ", ".join((f"dataset {i}: " if batched else "") + f"a = {d['a'][i, j]:.6g} (index {j}, a_c = {ac0[i, j]:.6g})"
-                        for i, j in idx[:5])
-        from ..result import Result, explain
-
-        why = explain(int(res0[tuple(idx[0])]))
-        raise ValueError(f"data.a: {len(idx)} point(s) have no Couette solution at the initial parameters: {pts} "
-                         f"[{why}; {Result(int(res0[tuple(idx[0])])).name}]. The theory exists only for "
-                         "a >= a_c(alpha): remove points below a_c or start elsewhere (init=...).")
-
     def problem(settings, extra, warm):
         return dict(settings, warm0=warm, data=dict(data_arrays, extra_var=pad_points(extra, nb)))
 
@@ -353,8 +413,17 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
             return np.zeros_like(y)
         return (np.where(np.isfinite(amb), amb, 0.0)[..., None] * g) ** 2 * mask
 
-    extra = model_var(g0, amb0)
-    out = run(st, extra, g3)
+    # --- the theory at the initial guess and the measured a (one evaluation of the same program, from
+    # the solvers' own starts): the domain check (a >= a_c, admissible chi), the first warm start of
+    # the root solves at xi - h, xi, xi + h and the initial model error of gamma < 0 points
+    one, none = np.ones(B, np.int64), np.zeros(B, np.int64)
+    pre = run(dict(st, maxiter=one, foot_iters=none, adam_steps=none), np.zeros_like(y),
+              np.full((B, 3 * nb, y.shape[-1]), np.nan))
+    bad = ~pre["first_ok"][:, :n] & np.any(mask > 0, axis=-1)
+    if np.any(bad):
+        _domain_error(bad, theta_start, st, kind, m, rule, d["a"], batched)
+    extra = model_var(pre["g"], pre["amb"])
+    out = run(st, extra, pre["roots"])
     if not np.all(out["init_ok"]) or not np.all(out["init_finite"]):
         raise ValueError("the model cannot be evaluated at every data point at the initial guess (below a_c, or no "
                          "admissible impurity temperature ratio chi); remove those points or change init=...")
@@ -413,7 +482,8 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
         names=names, residuals=out["e"][..., keepcols], intervals=ivals, level=level, dof=dof, p_value=pval,
         pulls=out["pulls"][..., keepcols], shear_rates=out["xi"], model_values=out["g"][..., keepcols],
         ambiguity=np.where(np.isfinite(out["amb"]), out["amb"], 0.0), observables=tuple(obs[j] for j in keepcols),
-        errors_in_a=errors_in_a if np.any(a_var > 0) else "none", notes=tuple(notes), values=values)
+        errors_in_a=errors_in_a if np.any(a_var > 0) else "none", notes=tuple(notes), values=values,
+        system=_estimate_systems(values, m, kind, B))
     if batched:
         return res
     one = lambda v: v[0]  # noqa: E731
@@ -423,18 +493,37 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
         converged=bool(res.converged[0]), residuals=one(res.residuals), p_value=float(res.p_value[0]),
         pulls=one(res.pulls), shear_rates=one(res.shear_rates), model_values=one(res.model_values),
         ambiguity=one(res.ambiguity), values={k: (None if v is None else float(v[0])) for k, v in values.items()},
+        system=res.system[0],
         intervals=None if ivals is None else {k: (float(lo[0]), float(hi[0])) for k, (lo, hi) in ivals.items()})
 
 
 
+def _estimate_systems(values, m, kind, B):
+    """One :class:`~jaxcouette.system.System` per dataset at the estimate (None where a value is not
+    a valid system value, e.g. a fit that did not converge)."""
+    from ..system import System, Tracer
+
+    out = []
+    for b in range(B):
+        v = {k: (None if x is None else float(np.asarray(x)[b])) for k, x in values.items()}
+        try:
+            gas = {"alpha": v["alpha"]} if v.get("alpha") is not None else {"z": v["z"]}
+            tr = ((Tracer(v["mass_ratio"], v["size_ratio"], v["alpha12"]),) if kind == "impurity" else ())
+            out.append(System(**gas, model=m, tracers=tr, scalar_tracer=kind == "impurity"))
+        except (ValueError, TypeError):
+            out.append(None)
+    return tuple(out)
+
+
 def _signature_defaults():
-    return dict(params=("alpha",), model="gk", rule="default", init=None, alpha=None, alpha12=None, z=None,
+    return dict(params=("alpha",), model=None, system=None, rule="default", init=None, alpha=None, alpha12=None, z=None,
                 errors_in_a="profile", foot_iterations=2, ambiguity="inflate", max_ambiguity=0.25, intervals=True,
                 level=0.6827, maxiter=100, adam_steps=0, learning_rate=0.05, xtol=1e-8, ftol=1e-10,
                 scale_covariance=None)
 
 
-def fit_restitution(data, *, params=("alpha",), model="gk", rule="default", init=None, alpha=None, alpha12=None,
+def fit_restitution(data, *, params=("alpha",), model=None, system=None, rule="default", init=None, alpha=None,
+                    alpha12=None,
                     z=None, errors_in_a="profile", foot_iterations=2, ambiguity="inflate", max_ambiguity=0.25,
                     intervals=True, level=0.6827, maxiter=100, adam_steps=0, learning_rate=0.05, xtol=1e-8,
                     ftol=1e-10, scale_covariance=None):
@@ -444,7 +533,13 @@ def fit_restitution(data, *, params=("alpha",), model="gk", rule="default", init
         data: :class:`FitData` (or a dict of its fields), e.g. from :meth:`FitData.from_measurements`.
         params: names to fit, from ``PARAMS = ("alpha", "alpha12", "mass_ratio", "size_ratio", "z")``.
             Gas (γ) data determine ``"alpha"`` *or* ``"z"`` only; the impurity parameters need χ data.
-        model, rule: collision model preset and quadrature rule (as in :func:`~jaxcouette.solve_gas`).
+        model: collision-frequency model (as in :func:`~jaxcouette.solve_gas`). Default: the data's
+            system's (``data.system``, e.g. DSMC runs), else ``"gk"``; a model that contradicts the
+            data's system raises.
+        system: a :class:`~jaxcouette.system.System` for data that carry none (or the same as
+            theirs): the model and every value not fitted (α or z, α12, μ, ω) come from it; a
+            keyword that contradicts it raises, naming both values.
+        rule: quadrature rule (as in :func:`~jaxcouette.solve_gas`).
         init: {name: starting value}; defaults α = 0.8 (z of α = 0.8 for z), α12 = the α guess,
             μ = ω = 1.
         alpha, z: the gas parameter when not fitted (one of them); alpha12: fixed α12 when not

@@ -41,7 +41,7 @@ _VALUE_FIELDS = ("a", "a_err", "gamma", "gamma_err", "chi", "chi_err", "cov_a_ga
     jax.tree_util.register_dataclass,
     data_fields=["a", "gamma", "gamma_err", "chi", "chi_err", "mass_ratio", "size_ratio", "a_err",
                  "cov_a_gamma", "cov_a_chi", "cov_gamma_chi"],
-    meta_fields=["notes"],
+    meta_fields=["notes", "system"],
 )
 @dataclasses.dataclass(frozen=True)
 class FitData:
@@ -58,6 +58,11 @@ class FitData:
             (None: 0, said in the fit's notes when the other errors are given).
         notes: provenance remarks carried into :attr:`FitResult.notes` (e.g. from
             :meth:`from_measurements`: which covariances were missing).
+        system: the :class:`~jaxcouette.system.System` the data were measured on (None: not
+            known): the gas (α or z, the collision-frequency model) and, with χ data, the one tracer
+            species (μ, ω, α12). :func:`~jaxcouette.fit.fit_restitution` takes from it the model and
+            every value it does not fit, and refuses a keyword that contradicts it.
+            :meth:`from_measurements` sets it from DSMC measurements.
 
     Without any ``*_err`` the fit uses unit weights and scales the covariance by χ²/(n−p).
     For :func:`fit_restitution_batch`, every leaf carries a leading batch axis.
@@ -75,44 +80,62 @@ class FitData:
     cov_a_chi: Any = None
     cov_gamma_chi: Any = None
     notes: tuple = ()
+    system: Any = None
+
+    def __post_init__(self):
+        from ..system import System
+
+        if self.system is not None and not isinstance(self.system, System):
+            raise ValueError(f"system must be a jaxcouette.System or None, got {type(self.system).__name__}")
 
     @classmethod
-    def from_measurements(cls, results, *, tracer=None, observables=None, mass_ratio=None, size_ratio=None):
-        """FitData straight from DSMC measurements (duck-typed; see :data:`MEASUREMENT_FIELDS`).
+    def from_measurements(cls, results, *, tracer=None, observables=None, mass_ratio=None, size_ratio=None,
+                          system=None):
+        """FitData from DSMC measurements: the one route from a simulation to a fit.
 
         Args:
-            results: one measurement or a list of them: a ``dsmc.run_couette`` ``Measurement``,
-                its ``rows()`` dicts, or any object/mapping with the fields (attribute or key access). Gas fields may carry a
-                leading ensemble axis E (several wall speeds in one run; flattened); impurity
-                fields may carry a trailing tracer axis K (several impurities in one run).
-            tracer: which impurity when there is a K axis: an ``int`` index, or a ``float`` mass
-                ratio (matched against the run's ``mass_ratio`` settings).
+            results: one measurement or a list of them: ``dsmc.Measurement`` objects (Couette
+                runs, ensembles flattened), or their ``rows()`` dicts / any mapping or object with
+                the fields of :data:`MEASUREMENT_FIELDS` (e.g. read back from JSON). Gas fields
+                may carry a leading ensemble axis E; impurity fields a trailing tracer axis K.
+            tracer: which tracer species when a run has several: an ``int`` index or a ``float``
+                mass ratio.
             observables: subset of ``("gamma", "chi")`` to keep (default: every one present).
-            mass_ratio, size_ratio: the impurity's μ, ω when the measurements do not carry them
-                as fields; a real ``dsmc.Measurement`` carries its :class:`~jaxcouette.system.System`
-                (:meth:`~jaxcouette.dsmc.Measurement.to_fit_data`), which decides, and these are then
-                only checked against it; if both carry them they must agree.
+            mass_ratio, size_ratio: the impurity's μ, ω when the rows do not carry them; for
+                ``Measurement`` objects only checked against the runs'.
+            system: the :class:`~jaxcouette.system.System` of rows that do not carry one (for
+                ``Measurement`` objects only checked against theirs).
 
         Returns:
             :class:`FitData` with a, a_err, the values, their errors and the a–γ, a–χ, γ–χ
-            covariances when the measurements have them; a missing covariance is taken as 0 and
-            this is said in ``notes`` (hence in the fit result).
+            covariances; a missing covariance is taken as 0 and said in ``notes``. From
+            ``Measurement`` objects its ``system`` is theirs (the chosen tracer alone, or the gas
+            alone for γ data): the fit then needs no keyword the runs already fixed.
 
         Raises:
-            ValueError: runs with different settings (alpha, alpha12, model, mass or size ratio of
-                the chosen tracer), an ambiguous or unknown tracer, or no γ/χ values.
+            ValueError: runs of different systems (naming what differs: alpha, model, the chosen
+                tracer's μ, ω, α12), a Lees–Edwards run, an ambiguous or unknown tracer, no γ/χ
+                values, a keyword that contradicts the runs.
         """
         items = list(results) if isinstance(results, (list, tuple)) else [results]
         if not items:
             raise ValueError("results is empty: pass one DSMC measurement or a list of them")
-        from ..dsmc.measure import Measurement, fit_data
-        if all(isinstance(r, Measurement) for r in items):  # real runs: their system decides (dsmc.fit_data)
-            d = fit_data(items, tracer=tracer, observables=observables)
+        from ..dsmc.measure import Measurement
+
+        if all(isinstance(r, Measurement) for r in items):
+            d = _from_runs(cls, items, tracer, observables)
             for name, given in (("mass_ratio", mass_ratio), ("size_ratio", size_ratio)):
                 found = getattr(d, name)
                 if given is not None and found is not None and not _same(given, found):
                     raise ValueError(f"{name}={show(given)} but the measurements were run with {name} = {show(found)}")
+            if system is not None:
+                diff = d.system.differences(system)
+                if diff:
+                    raise ValueError(f"system= contradicts the measurements' system ({'; '.join(diff)}; "
+                                     "the runs' value first)")
             return d
+        if any(isinstance(r, Measurement) for r in items):
+            raise ValueError("results mixes dsmc.Measurement objects and other rows: pass one kind")
         keep = OBSERVABLES if observables is None else tuple(observables)
         for o in keep:
             choice("observables", o, OBSERVABLES)
@@ -148,7 +171,60 @@ class FitData:
         mr = settings.get("mass_ratio") if out["chi"] is not None else None
         sr = settings.get("size_ratio") if out["chi"] is not None else None
         return cls(mass_ratio=None if mr is None else float(mr), size_ratio=None if sr is None else float(sr),
-                   notes=tuple(notes), **out)
+                   notes=tuple(notes), system=system, **out)
+
+
+def _from_runs(cls, items, tracer, observables):
+    """:class:`FitData` of real ``dsmc.Measurement`` objects (:meth:`FitData.from_measurements`)."""
+    for i, m in enumerate(items):
+        if m.scene is None:
+            raise ValueError(f"results[{i}] is a Measurement without its scene")
+        if m.scene.lees_edwards:
+            raise ValueError(f"results[{i}] is a Lees–Edwards (USF) run: only Couette runs have a γ(a) to fit")
+    has_tracer = all(m.scene.n_impurities for m in items)
+    keep = (("gamma", "chi") if has_tracer else ("gamma",)) if observables is None else tuple(observables)
+    for o in keep:
+        choice("observables", o, OBSERVABLES)
+    if not keep:
+        raise ValueError("observables: nothing to fit (give 'gamma' and/or 'chi')")
+    if "chi" in keep and not has_tracer:
+        raise ValueError("observables: 'chi' needs tracer species in every measurement")
+    systems, cols = [], {k: [] for k in _VALUE_FIELDS}
+    flat = lambda v: np.asarray(v, dtype=float).reshape(-1)  # noqa: E731
+    for i, m in enumerate(items):
+        sysm = m.systems
+        where = lambda e: f"results[{i}]" + (f" member {e}" if m.ensemble_shape else "")  # noqa: E731
+        if "chi" in keep:
+            T = sysm[0].n_tracers
+            if tracer is None and T > 1:
+                raise ValueError(f"results[{i}] has {T} tracer species (mass ratios "
+                                 f"{[t.mass_ratio for t in sysm[0].tracers]}): pass tracer=<index or mass ratio>")
+            j = sysm[0].tracer_index(0 if tracer is None else tracer)
+            systems += [(where(e), s.select(j)) for e, s in enumerate(sysm)]
+        else:
+            j = None
+            systems += [(where(e), s.gas()) for e, s in enumerate(sysm)]
+        species = (lambda v: np.asarray(v)[..., j]) if not m.scene.scalar_tracer else (lambda v: np.asarray(v))  # noqa: E731
+        cols["a"].append(flat(m.a))
+        cols["a_err"].append(flat(m.a_err))
+        if "gamma" in keep:
+            for k in ("gamma", "gamma_err", "cov_a_gamma"):
+                cols[k].append(flat(getattr(m, k)))
+        if "chi" in keep:
+            for k in ("chi", "chi_err", "cov_a_chi"):
+                cols[k].append(flat(species(getattr(m, k))))
+            if "gamma" in keep:
+                cols["cov_gamma_chi"].append(flat(species(m.cov_gamma_chi)))
+    name0, s0 = systems[0]
+    for name, s in systems[1:]:
+        diff = s.differences(s0)  # values: (this one vs the first)
+        if diff:
+            raise ValueError(f"{name} is another physical system than {name0} ({'; '.join(diff)}): "
+                             "fit measurements of one system together")
+    out = {k: (np.concatenate(v) if v else None) for k, v in cols.items()}
+    t = s0.tracers[0] if "chi" in keep else None
+    return cls(mass_ratio=None if t is None else t.mass_ratio, size_ratio=None if t is None else t.size_ratio,
+               system=s0, **out)
 
 
 def _same(x, y):
@@ -293,6 +369,17 @@ def stack_data(ds):
         if f.name == "notes":
             out[f.name] = tuple(dict.fromkeys(n for v in vals for n in v))
             continue
+        if f.name == "system":
+            known = [(i, v) for i, v in enumerate(vals) if v is not None]
+            for i, v in known[1:]:
+                diff = v.differences(known[0][1])
+                if diff:
+                    raise ValueError(f"data[{i}].system differs from data[{known[0][0]}].system ({'; '.join(diff)}): "
+                                     "a batch is one physical system")
+            if known and len(known) != len(vals):
+                raise ValueError("data.system is given for some datasets of the batch and not for others")
+            out[f.name] = known[0][1] if known else None
+            continue
         present = [v is not None for v in vals]
         if any(present) and not all(present):
             raise ValueError(f"data.{f.name} is given for some datasets of the batch and not for others")
@@ -313,7 +400,7 @@ def _numeric(name, v):
 
 def check_data(data, batched):
     """Concrete checks of the data; returns a dict of float64 arrays with a leading batch axis."""
-    d = {f.name: getattr(data, f.name) for f in dataclasses.fields(FitData) if f.name != "notes"}
+    d = {f.name: getattr(data, f.name) for f in dataclasses.fields(FitData) if f.name not in ("notes", "system")}
     if d["a"] is None:
         raise ValueError("data.a (the measured shear rates) is required")
     if d["gamma"] is None and d["chi"] is None:

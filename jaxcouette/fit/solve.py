@@ -86,11 +86,12 @@ def levenberg_marquardt(evaluate_fn, q0, w0, aux0, n_res, prob):
     fals = jnp.zeros(B, bool)
     state0 = dict(it=ivec, phase=phase0, q=q0, r=r0, J=J0, aux=aux0, w=w0, loss=jnp.full(B, jnp.inf), trial=q0,
                   lam=jnp.full(B, 1e-3), ost=jax.vmap(opt.init)(q0), conv=fals, done=~active, init_finite=fals,
-                  init_ok=fals)
+                  init_ok=fals, first_ok=aux0["ok"])
 
     def body(s):
         run = ~s["done"]
         r, J, aux, w = evaluate_fn(s["trial"], s["w"], run)
+        aux_new = aux
         loss = jnp.sum(r**2, axis=-1)
         ok = jnp.isfinite(loss) & jnp.all(jnp.isfinite(J), axis=(1, 2))
         first = s["it"] == 0
@@ -106,9 +107,10 @@ def levenberg_marquardt(evaluate_fn, q0, w0, aux0, n_res, prob):
         conv = check(r, J, loss, phase)
         init_finite = jnp.where(first, ok, s["init_finite"])
         init_ok = jnp.where(first, jnp.all(aux["ok"], axis=-1), s["init_ok"])
+        first_ok = jnp.where(first[:, None], aux_new["ok"], s["first_ok"])  # per point, accepted or not
         done = conv | (it >= prob["maxiter"]) | (lam > 1e12) | (first & ~ok)
         new = dict(it=it, phase=phase, q=q, r=r, J=J, aux=aux, w=w, loss=loss, trial=trial, lam=lam, ost=ost,
-                   conv=conv, done=done, init_finite=init_finite, init_ok=init_ok)
+                   conv=conv, done=done, init_finite=init_finite, init_ok=init_ok, first_ok=first_ok)
         return _sel(run, new, s)  # finished members are frozen
 
     return jax.lax.while_loop(lambda s: jnp.any(~s["done"]), body, state0)
@@ -181,7 +183,7 @@ def fit_core(prob, st, minimiser=levenberg_marquardt):
     amb, tight = ambiguity(aux["xi"], aux["g"], physical(theta, prob, st), st)
     real = jnp.any(prob["data"]["mask"] > 0, axis=-1)
     return dict(q=s["q"], theta=theta, cov=cov, cov_q=cov_q, loss=s["loss"], iterations=s["it"], converged=converged,
-                init_ok=s["init_ok"], init_finite=s["init_finite"], roots=s["w"], amb=amb,
+                init_ok=s["init_ok"], init_finite=s["init_finite"], first_ok=s["first_ok"], roots=s["w"], amb=amb,
                 **dict(aux, ok=aux["ok"] & (tight | ~real)))
 
 
