@@ -558,7 +558,7 @@ def test_measurements_to_fit_data_on_real_runs(two_tracers, ens_m):
         FitData.from_measurements(m)
     with pytest.raises(ValueError, match="tracer=3: the system's tracer mass ratios"):
         FitData.from_measurements(m, tracer=3.0)
-    with pytest.raises(ValueError, match=r"mass_ratio=2 but the measurements were run with mass_ratio = 0.5"):
+    with pytest.raises(ValueError, match=r"mass_ratio=2.0 but the measurements were run with mass_ratio = 0.5"):
         FitData.from_measurements(m, tracer=1, mass_ratio=2.0)
     gas = FitData.from_measurements(m, observables=("gamma",))
     assert gas.chi is None and gas.mass_ratio is None and gas.a.shape == (2,) and gas.system == m.system.gas()
