@@ -88,6 +88,6 @@ def __getattr__(name):
     # submodules with heavier imports (optax, matplotlib, the simulator) load on first use
     import importlib
 
-    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "sweep", "comparison", "plotting"):
+    if name in ("dsmc", "fit", "cli", "figures", "diagnostics", "sweep", "comparison", "plotting", "programs"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'jaxcouette' has no attribute {name!r}")

@@ -258,33 +258,13 @@ def cmd_fit(args):
               f"imported ({e})", file=sys.stderr)
         return 1
     params = tuple(p.strip() for p in args.params.split(",") if p.strip())
-    system, phys = _physics(args, "fit", ("alpha", "z", "model", "mass_ratio", "size_ratio", "alpha12"))
-    if system is not None:
-        if system.n_tracers > 1:
-            raise CLIError(f"fit: the --system has {system.n_tracers} tracer species; a fit takes one "
-                           "(write the system of that tracer)")
-        for name in ("mass_ratio", "size_ratio"):  # the system's value stands for a flag
-            v = phys[name]
-            if isinstance(v, np.ndarray):
-                v = float(v[0])
-            if v is not None and name in data and not np.all(data[name] == v):
-                raise CLIError(f"column '{name}' ({np.unique(data[name]).tolist()}) contradicts the system's "
-                               f"{name} = {v!r}")
-            phys[name] = v if system.tracers else None
-        if not system.tracers:
-            phys["alpha12"] = None
-        elif phys["alpha12"] is not None and not isinstance(phys["alpha12"], float):
-            phys["alpha12"] = float(np.asarray(phys["alpha12"]).ravel()[0])
-        fits_gas = "alpha" in params or "z" in params
-        if fits_gas and args.alpha12 is None and phys["alpha12"] == system.alpha:
-            phys["alpha12"] = None  # α12 = α of the system: tied to the fitted α (as without --alpha12)
-        for name in params + (("alpha", "z") if fits_gas else ()):  # fitted: not a fixed value
-            if name in phys and name != "model":
-                phys[name] = None
-    args.model = phys["model"] if system is not None else (phys["model"] or "gk")
+    # the one rule between the flags and --system; the fit then takes from the system what it does not
+    # fit (model, alpha or z, alpha12, the tracer's mass and size ratio: fit_restitution(system=...))
+    system, _ = _physics(args, "fit", ("alpha", "z", "model", "mass_ratio", "size_ratio", "alpha12"))
+    phys = {k: getattr(args, k) for k in ("alpha", "z", "model", "mass_ratio", "size_ratio", "alpha12")}
     fdata = {k: data[k] for k in FIT_COLUMNS if k in data}
     ignored = [k for k in data if k not in FIT_COLUMNS and k not in ("mass_ratio", "size_ratio")]
-    for name in ("mass_ratio", "size_ratio"):  # scalars: flag (or the system's), else a constant CSV column
+    for name in ("mass_ratio", "size_ratio"):  # scalars: flag, else a constant CSV column (else the system's)
         v = phys[name]
         if v is None and name in data:
             u = np.unique(data[name])
@@ -296,12 +276,15 @@ def cmd_fit(args):
     kw = dict(params=params, model=args.model, errors_in_a=args.errors_in_a, level=args.level,
               intervals=not args.no_intervals,
               max_ambiguity=None if args.max_ambiguity <= 0 else args.max_ambiguity)
+    if system is not None:
+        kw["system"] = system
     for name in ("alpha", "alpha12", "z"):
         if phys[name] is not None:
             kw[name] = phys[name]
+    model_name = _model_name(args.model or (system.model if system is not None else "gk"))
     print(f"[fit] {len(data['a'])} points from {args.data}, columns {', '.join(k for k in data if k not in ignored)}"
           + (f" (ignored: {', '.join(ignored)})" if ignored else "")
-          + f"; fitting {', '.join(params)} ({_model_name(args.model)}) ...", flush=True)
+          + f"; fitting {', '.join(params)} ({model_name}) ...", flush=True)
     t0 = time.perf_counter()
     res = fit_restitution(fdata, **kw)
     print(f"[fit] done in {time.perf_counter() - t0:.2f} s: {'converged' if res.converged else 'NOT converged'} "
@@ -320,7 +303,7 @@ def cmd_fit(args):
         out = pathlib.Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         est = _jsonable(res)
-        meta = dict(data=str(args.data), params=list(params), model=_model_name(args.model),
+        meta = dict(data=str(args.data), params=list(params), model=model_name,
                     mass_ratio=fdata.get("mass_ratio"), size_ratio=fdata.get("size_ratio"),
                     alpha=kw.get("alpha"), alpha12=kw.get("alpha12"), z=kw.get("z"), errors_in_a=args.errors_in_a,
                     result=est, **_versions())

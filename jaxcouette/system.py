@@ -20,7 +20,8 @@ it is fine), else ``ValueError`` naming both values; keywords not given come fro
 Who carries it: a DSMC :class:`~jaxcouette.dsmc.Scene` holds the canonical model and the tracer
 layout (static), its :class:`~jaxcouette.dsmc.Params` the values; ``SimulationResult.system`` and
 ``Measurement.system`` give it back (``.systems``: one per ensemble member), and
-``Measurement.to_fit_data`` checks it before data of several runs are fitted together.
+``fit.FitData.from_measurements`` checks it before data of several runs are fitted together and
+carries it into the fit (``FitData.system``), so a fit needs no keyword the runs already fixed.
 The theory at a system is :func:`jaxcouette.theory_at` (:meth:`System.theory`).
 """
 from __future__ import annotations

@@ -279,7 +279,8 @@ def test_fit_and_simulate_with_a_system_file_are_the_runs_with_flags(tmp_path, c
     p.write_text("a,gamma,gamma_err,chi,chi_err\n" + "".join(
         f"{x!r},{y!r},0.002,{c!r},0.01\n" for x, y, c in zip(a.tolist(), np.asarray(g.gas.gamma).tolist(),
                                                              np.asarray(g.chi).tolist())))
-    for i, argv in enumerate((["--system", str(s)], ["--model", "viscosity", "--mass-ratio", "2"])):
+    # the system fixes alpha12 = 0.5 (what the fit does not fit comes from the system)
+    for i, argv in enumerate((["--system", str(s)], ["--model", "viscosity", "--mass-ratio", "2", "--alpha12", "0.5"])):
         assert cli.main(["fit", str(p), "--no-intervals", "--out", str(tmp_path / f"e{i}.json")] + argv) == 0
     e0, e1 = (json.loads((tmp_path / f"e{i}.json").read_text())["result"] for i in range(2))
     assert e0["params"] == e1["params"] and abs(e0["params"]["alpha"] - 0.5) < 1e-6

@@ -43,12 +43,10 @@ LAYERS = (
 LEAVES = {"plotting"}
 #: (importer unit, imported unit) pairs forbidden even within a layer
 FORBIDDEN = {("dsmc", "kinetic"): "the DSMC does not depend on the kinetic solver (kinetic may use dsmc)"}
-#: The known exceptions, one explicit list (to be emptied): (importing module, imported module) -> why.
-#: dsmc/measure.py builds a FitData for Measurement.to_fit_data / dsmc.fit_data; that route moves into
-#: fit/data.py (FitData.from_measurements), and then this entry goes.
-ALLOWED_UPWARD = {
-    ("jaxcouette.dsmc.measure", "jaxcouette.fit"): "Measurement.to_fit_data / dsmc.fit_data (moving to fit/data.py)",
-}
+#: The known exceptions, one explicit list (empty: keep it so): (importing module, imported module) -> why.
+#: The last ones (dsmc/measure.py building a FitData for Measurement.to_fit_data / dsmc.fit_data) went
+#: when FitData.from_measurements in fit/data.py became the one Measurement -> FitData route.
+ALLOWED_UPWARD: dict = {}
 
 
 def _modules(package_dir):
