@@ -12,6 +12,7 @@ Subcommands::
     jaxcouette simulate --alpha 1 --wall-speed 0 --wall-temperature-lower 1 --wall-temperature-upper 2 ...
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
+    jaxcouette warmup                                               # compile the solve/fit programs once per machine
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -351,6 +352,22 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_warmup(args):
+    from . import cache
+    from .fit.warmup import warm_up
+    from .programs import store_status
+
+    st = cache.configure()
+    if st["dir"] is None:
+        raise CLIError(f"no compilation cache to fill ({st['source']}: {st['reason']}); unset JAXCOUETTE_CACHE_DIR=off")
+    print(f"[warmup] filling {st['dir']} (compiled programs) and {store_status()['dir']} (traced programs) ...",
+          flush=True)
+    done = warm_up()
+    print(f"[warmup] done: {len(done)} steps in {sum(t for _, t in done):.1f} s; a fresh process now loads "
+          "these programs instead of tracing and compiling them")
+    return 0
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     p = _Parser(prog=PROG, description="Nonlinear Couette flow of a granular gas and a granular "
@@ -478,6 +495,10 @@ def build_parser():
     c.add_argument("--no-kinetic-model", action="store_true", help="skip the kinetic-model DSMC")
     c.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     c.set_defaults(func=cmd_compare)
+
+    w = sub.add_parser("warmup", help="compile the solve and fit programs once (fills the caches: later processes "
+                                      "load them)")
+    w.set_defaults(func=cmd_warmup)
     return p
 
 
@@ -495,7 +516,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, warmup); see 'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)

@@ -51,7 +51,6 @@ __all__ = [
     "solve_gas",
     "gas_block",
     "gamma_root",
-    "gas_warm",
 ]
 
 
@@ -237,7 +236,7 @@ def _valid_gas(a, z):
 def gamma_root(a, z, gc, a2c, gamma0=None, *, rule, given=False):
     """γ(a; z) alone (elementwise, unchecked, traceable), with its implicit-function derivative in
     (a, z): the root of :func:`solve_gas` for given (a, z) and the critical point (γ_c, a_c²) of z.
-    Newton from ``gamma0`` where given and finite (:func:`gas_warm`); with ``given``, ``gamma0`` is
+    Newton from ``gamma0`` where given and finite (a warm start); with ``given``, ``gamma0`` is
     the root itself (found elsewhere: no iteration, only the implicit derivative). NaN (value and
     tangent) for invalid inputs and where there is no solution (a < a_c)."""
     a_in, z_in = a, z
@@ -301,21 +300,6 @@ def gas_block(a, z, gc, a2c, gamma0=None, *, rule, given=False, heat=None):
 def gas_with_critical(a, z, gc, a2c, rule):
     """Unchecked, traceable gas solve for given (a, z) and critical points (γ_c, a_c²) of z."""
     return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c))
-
-
-def gas_warm(a, z, gamma0, rule):
-    """Unchecked, traceable gas solve (a :class:`GasSolution`) continued from a given γ₀.
-
-    For an iteration that solves γ(a) again and again at slowly moving (a, z) (a fit): the
-    safeguarded Newton of :func:`solve_gas` in the same bracket, started at ``gamma0`` instead of
-    the threshold expansion (where ``gamma0`` is not finite, the usual start), so from a close
-    start it takes one or two steps instead of four to six. The root, and its implicit-function
-    derivatives in a and z, are those of :func:`solve_gas` (to root tolerance); ``gamma0`` gets no
-    derivative. Without the heat flux (``kappa``, ``phi`` are NaN: the fit needs none, and the
-    program is smaller). ``rule``: a quadrature rule object (:func:`jaxcouette.quadrature.get_rule`).
-    """
-    gc, a2c, _ = critical_safe(z, rule)
-    return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c, gamma0))
 
 
 # the program of every concrete gas solve (solve_gas, and the gas part of solve_impurity)

@@ -49,7 +49,7 @@ from .quadrature import get_rule
 from .result import Result
 from .roots import implicit_root, newton_bisect
 
-__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation", "impurity_warm"]
+__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation"]
 
 # log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
 _CHI_SPAN = 1e4
@@ -260,7 +260,7 @@ def impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, chi0=No
     """Elementwise χ solve and impurity rheology at a given gas state (a, γ) (unchecked, traceable;
     returns the fields of :class:`ImpuritySolution` but ``gas`` as a dict).
 
-    ``chi0``: start of the Newton iteration where finite (:func:`impurity_warm`); with ``given``
+    ``chi0``: start of the Newton iteration where finite (a warm start); with ``given``
     it is the root itself (no iteration: only the rheology and the implicit derivative, for a
     caller that found the root already). ``laws``, ``rho``: :func:`~jaxcouette.models.model_laws`.
     ``heat``: compute the heat flux (default: only in a cold solve, ``chi0 is None``)."""
@@ -301,31 +301,6 @@ def impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, chi0=No
         result=result,
         converged=result == Result.SUCCESS,
     )
-
-
-def impurity_warm(a, alpha, alpha12, mu, omega, gamma0, chi0, model, rule):
-    """Unchecked, traceable impurity solve (an :class:`ImpuritySolution`) continued from (γ₀, χ₀).
-
-    For a fit that solves χ(a) again and again at slowly moving parameters: the gas by
-    :func:`jaxcouette.gas.gas_warm` from ``gamma0``, then the Newton–bisection of
-    :func:`solve_impurity` on the same admissible log-χ interval started at ``chi0`` (skipping the
-    F-free start-up scan), so from a close start it takes one or two steps. The roots and their
-    implicit-function derivatives (in a, alpha, alpha12, mu, omega) are those of
-    :func:`solve_impurity` to root tolerance; the starts get no derivative. Where a start is not
-    finite the gas uses its usual start and χ the middle of the interval (still converged, in more
-    steps). Without the heat flux (``kappa1``, ``phi1`` and the gas's ``kappa``, ``phi`` are NaN: the
-    fit needs none, and the program is smaller). ``model``: a model (name or object), ``rule``: a
-    rule object (``get_rule``).
-    """
-    laws, rho = model_laws(model)
-    alpha = jnp.asarray(alpha, dtype=float)
-    ok = (alpha > 0) & (alpha <= 1)
-    gas_z = jnp.where(ok, laws.z(jnp.where(ok, alpha, 0.5), rho), jnp.nan)
-    gc, a2c, _ = critical_safe(gas_z, rule)
-    gas = chunked(functools.partial(gas_block, rule=rule), (a, gas_z, gc, a2c, gamma0))
-    block = functools.partial(impurity_block, laws=laws, rule=rule)
-    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result, rho, chi0))
-    return ImpuritySolution(**imp, gas=gas)
 
 
 def solve_impurity(

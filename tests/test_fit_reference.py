@@ -118,34 +118,41 @@ def test_buckets_waste_at_most_twice():
         assert n <= b < 2 * n or b == n == 1
 
 
-@pytest.mark.slow  # compiles four small programs of its own (the fit's solves are tested through the fit above)
-def test_warm_start_roots_are_the_roots():
-    """gas_warm / impurity_warm (the fit's root solves) give the roots of solve_gas /
-    solve_impurity from any start, and the same implicit derivatives."""
+@pytest.mark.slow  # compiles small programs of its own (the fit's solves are tested through the fit above)
+def test_warm_started_and_given_roots_are_the_roots():
+    """gamma_root / chi_root (the fit's root solves) give the roots of solve_gas / solve_impurity from
+    any start (a nearby root, or none), and with the root given the same implicit derivatives."""
     import jax.numpy as jnp
 
     import jaxcouette as jc
-    from jaxcouette.gas import gas_warm
-    from jaxcouette.impurity import impurity_warm
-    from jaxcouette.models import get_model
+    from jaxcouette.critical import critical_for
+    from jaxcouette.gas import gamma_root
+    from jaxcouette.impurity import chi_root
+    from jaxcouette.models import FAMILY
     from jaxcouette.quadrature import get_rule
 
     a = np.array([0.65, 0.8, 1.2, 2.0])  # both branches at alpha = 0.5 (a_th = 0.7655)
     s = jc.solve_impurity(a, alpha=0.5, alpha12=0.8, mass_ratio=2.0)
     g, c = np.asarray(s.gas.gamma), np.asarray(s.chi)
-    r, m = get_rule("default"), get_model("gk")
-    imp = jax.jit(lambda al, g0, c0: impurity_warm(a, al, 0.8, 2.0, 1.0, g0, c0, m, r))
+    r = get_rule("default")
+    gc, a2c, _ = critical_for(np.full(4, 0.25), r)
+
+    def roots(al, g0, c0, given=False):
+        z = jnp.full(4, 1.0) * (1.0 - al) / 2.0
+        gam = gamma_root(jnp.asarray(a), z, gc, a2c, g0, rule=r, given=given)
+        chi = chi_root(jnp.asarray(a), al, 0.8, 2.0, 1.0, gam, 1.0, c0, laws=FAMILY, rule=r, given=given)
+        return gam, chi
+
+    warm = jax.jit(roots)
     for g0, c0 in ((g * 1.01, c * 0.99), (np.full(4, np.nan), np.full(4, np.nan))):
-        w = imp(0.5, g0, c0)
-        np.testing.assert_allclose(w.gas.gamma, g, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(w.chi, c, rtol=1e-13)
-        assert np.all(w.converged)
-        gw = jax.jit(lambda g0: gas_warm(a, 0.25, g0, r))(g0)
-        np.testing.assert_allclose(gw.gamma, g, rtol=1e-13, atol=1e-15)
-    d_warm = jax.jvp(lambda al: imp(al, g, c).chi, (0.5,), (1.0,))[1]
+        gw, cw = warm(0.5, g0, c0)
+        np.testing.assert_allclose(gw, g, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(cw, c, rtol=1e-13)
     d_ref = jax.jvp(lambda al: jc.solve_impurity(jnp.asarray(a), alpha=al, alpha12=0.8, mass_ratio=2.0,
                                                  errors="nan").chi, (0.5,), (1.0,))[1]
-    np.testing.assert_allclose(d_warm, d_ref, rtol=1e-10)
+    for given in (False, True):
+        d = jax.jvp(lambda al: roots(al, g, c, given)[1], (0.5,), (1.0,))[1]
+        np.testing.assert_allclose(d, d_ref, rtol=1e-10)
 
 
 @pytest.mark.slow  # the likelihood outside the fitting program: a program of its own

@@ -154,3 +154,15 @@ def test_a_preset_is_a_number_not_a_program():
         o = jc.solve_impurity(np.array([1.3, 1.5]), alpha=0.5, mass_ratio=2.0, model=jc.CollisionModel("x", 1.3))
     assert (pc.traces, pc.compiles) == (0, 0), pc
     assert np.all(v.converged) and np.all(o.converged) and not np.allclose(v.chi, o.chi)
+
+
+def test_cli_warmup_builds_the_programs(monkeypatch, capsys):
+    """``jaxcouette warmup`` builds the solve and fitting programs (here one small fitting program,
+    the one tests/test_fit.py also uses) and says where they are kept."""
+    from jaxcouette import cli
+    from jaxcouette.fit import warmup
+
+    monkeypatch.setattr(warmup, "WARM_FITS", (("gas", ("alpha",), 8),))
+    assert cli.main(["warmup"]) == 0
+    out = capsys.readouterr().out
+    assert "[warmup] fit of 8 gas points" in out and "jaxcouette-programs" in out and "done: 2 steps" in out
