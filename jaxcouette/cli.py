@@ -14,6 +14,7 @@ Subcommands::
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
     jaxcouette system --alpha 0.5 --model viscosity --mass-ratio 2 --out s.json   # a System as JSON
     jaxcouette sweep impurity --system s.json       # ... and every physics subcommand takes --system FILE
+    jaxcouette warmup                                               # compile the solve/fit programs once per machine
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -466,6 +467,22 @@ def cmd_system(args):
     return 0
 
 
+def cmd_warmup(args):
+    from . import cache
+    from .fit.warmup import warm_up
+    from .programs import store_status
+
+    st = cache.configure()
+    if st["dir"] is None:
+        raise CLIError(f"no compilation cache to fill ({st['source']}: {st['reason']}); unset JAXCOUETTE_CACHE_DIR=off")
+    print(f"[warmup] filling {st['dir']} (compiled programs) and {store_status()['dir']} (traced programs) ...",
+          flush=True)
+    done = warm_up()
+    print(f"[warmup] done: {len(done)} steps in {sum(t for _, t in done):.1f} s; a fresh process now loads "
+          "these programs instead of tracing and compiling them")
+    return 0
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     p = _Parser(prog=PROG, description="Nonlinear Couette flow of a granular gas and a granular "
@@ -612,6 +629,10 @@ def build_parser():
     y.add_argument("--alpha12", type=_floats, default=None, help="tracer α12 (default α; one, or one per species)")
     y.add_argument("--out", required=True, help="JSON path")
     y.set_defaults(func=cmd_system)
+
+    w = sub.add_parser("warmup", help="compile the solve and fit programs once (fills the caches: later processes "
+                                      "load them)")
+    w.set_defaults(func=cmd_warmup)
     return p
 
 
@@ -629,7 +650,8 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare, system); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, system, warmup); see "
+                           "'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)
