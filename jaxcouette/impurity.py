@@ -222,7 +222,8 @@ def _chi_with_gas(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, laws, ru
 
 # concrete calls: the gas program (shared with solve_gas) and then this one, which takes γ as input;
 # rho is data, so every preset runs in the same program (models.Laws)
-_solve_chi_core = stored_jit(_chi_with_gas, static_argnums=(8, 9), name="solve_chi")
+#: the stored program behind :func:`solve_chi` (arguments as :func:`_chi_with_gas`; laws and rule static)
+chi_program = stored_jit(_chi_with_gas, static_argnums=(8, 9), name="solve_chi")
 
 
 @functools.partial(jax.jit, static_argnums=(9, 10))
@@ -379,7 +380,7 @@ def solve_impurity(
         cu = (full(gc)[ai][idx], full(a2c)[ai][idx])
         gas_u = bucketed(solve_gas_given_critical, (pairs[:, 0], pairs[:, 1]) + cu, r)
         gas = jax.tree_util.tree_map(lambda v: jax.device_put(np.asarray(v)[inv].reshape(shape)), gas_u)
-        imp = bucketed(_solve_chi_core, tuple(args[:5]) + (host(gas.gamma), host(gas.result), rho), laws, r)
+        imp = bucketed(chi_program, tuple(args[:5]) + (host(gas.gamma), host(gas.result), rho), laws, r)
         sol = ImpuritySolution(**imp, gas=gas)
     else:
         gc, a2c, _ = critical_safe(gas_z, r)

@@ -31,6 +31,7 @@ preset, another parameter choice of a fit), and how a user finds out what a firs
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -135,6 +136,26 @@ def _store_dir():
             d = None
     _state["dir"] = d
     return d
+
+
+@contextlib.contextmanager
+def use_store(directory):
+    """Keep stored programs in ``directory`` (a path, or None for no store) inside the ``with``
+    block, e.g. a private store for a test or a read-only one shipped beside a script; the
+    previous store is restored on exit."""
+    with _lock:
+        old = dict(_state)
+        _state.update(dir=None if directory is None else pathlib.Path(directory), writable=True, reason=None)
+        if directory is None:
+            _state["reason"] = "switched off (programs.use_store(None))"
+        else:
+            _state["dir"].mkdir(parents=True, exist_ok=True)
+    try:
+        yield _state["dir"]
+    finally:
+        with _lock:
+            _state.clear()
+            _state.update(old)
 
 
 def store_status() -> dict:

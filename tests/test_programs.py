@@ -29,9 +29,8 @@ def toy():
 @pytest.fixture()
 def store(tmp_path, monkeypatch):
     """A private store directory (the session's store is left alone)."""
-    monkeypatch.setitem(programs._state, "dir", tmp_path)
-    monkeypatch.setitem(programs._state, "writable", True)
-    return tmp_path
+    with programs.use_store(tmp_path):
+        yield tmp_path
 
 
 def test_a_second_process_finds_the_program_instead_of_tracing(store):
@@ -82,10 +81,11 @@ def test_inside_a_trace_the_plain_program_runs(store):
     assert list(store.glob("toy-*")) == []  # nothing exported for traced calls
 
 
-def test_store_off_without_cache(monkeypatch):
-    monkeypatch.setitem(programs._state, "dir", None)
-    TRACED.clear()
-    out = stored_jit(toy(), static_argnums=1, name="toy")(np.ones(3), 2)
+def test_store_off_without_cache():
+    with programs.use_store(None):
+        assert programs.store_status()["dir"] is None
+        TRACED.clear()
+        out = stored_jit(toy(), static_argnums=1, name="toy")(np.ones(3), 2)
     assert len(TRACED) == 1 and np.isfinite(out["s"])
 
 
@@ -106,8 +106,8 @@ def test_stored_solver_programs_give_the_plain_programs_results_bit_for_bit():
         np.testing.assert_array_equal(getattr(s1, k), getattr(s2, k), err_msg=k)
     args = (a, np.full(8, 0.5), np.full(8, 0.7), np.full(8, 2.0), np.full(8, 1.0), np.asarray(s1.gamma),
             np.asarray(s1.result), np.full(8, 5.0 / 3.0))
-    c1 = impurity._solve_chi_core(*args, FAMILY, r)
-    c2 = impurity._solve_chi_core.jitted(*args, FAMILY, r)
+    c1 = impurity.chi_program(*args, FAMILY, r)
+    c2 = impurity.chi_program.jitted(*args, FAMILY, r)
     for k in ("chi", "eta1", "N1", "M1", "kappa1"):
         np.testing.assert_array_equal(c1[k], c2[k], err_msg=k)
 

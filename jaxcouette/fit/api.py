@@ -245,8 +245,16 @@ def _domain_error(bad, theta, st, kind, m, rule, a, batched):
 
 # ----------------------------------------------------------------------------- driver
 #: members evaluated together by the fitting program (chunks whose members have all finished are
-#: skipped); measured on a 2-core CPU (benchmarks/fit_speed.py)
-CHUNK = 1
+#: skipped): one at a time for a single fit and small batches (no member waits for another), CHUNK
+#: at a time in a large batch (operations large enough for XLA to spread over the CPU's cores);
+#: measured on a 2-core CPU (benchmarks/first_result.py --batch)
+CHUNK = 16
+SMALL_BATCH = 16
+
+
+def chunk_of(members: int) -> int:
+    """Members per evaluation chunk for a program of ``members`` members (see :data:`CHUNK`)."""
+    return 1 if members <= SMALL_BATCH else min(CHUNK, members)
 
 
 def fit_bucket(n: int) -> int:
@@ -394,8 +402,8 @@ def _fit(data, *, batched, params, model, rule, init, alpha, alpha12, z, errors_
     opts = dict(maxiter=maxiter, adam_steps=adam_steps, lr=learning_rate, xtol=xtol, ftol=ftol, foot_iters=foot)
     st, theta_start = _settings(params, s0, m, kind, d, init, alpha, alpha12, z, opts)
     st["dirs"] = _directions(st["free"], len(params))
-    static = FitStatic(kind, model_laws(m)[0], get_rule(rule), nfree=len(params), chunk=CHUNK)
     members = member_bucket(B, len(params))
+    static = FitStatic(kind, model_laws(m)[0], get_rule(rule), nfree=len(params), chunk=chunk_of(members))
     nb = fit_bucket(n)
     data_arrays = dict(a=pad_points(d["a"], nb), a_var=pad_points(a_var, nb), y=pad_points(y, nb), Cyy=pad_points(Cyy, nb), cay=pad_points(cay, nb),
                        mask=np.concatenate([mask, np.zeros((B, nb - n, mask.shape[-1]))], axis=1))
