@@ -4,7 +4,8 @@ an unusable directory, a full disk, two processes filling it at once: at most on
 
 Every case runs in a fresh subprocess (the cache is process-wide JAX state) on two small programs,
 ``F0m(0.1, 0.25, 0)`` and ``F1m(0.1, 0.25, 2)`` (about a second of compilation each on a cold
-cache); the slow variant runs the scalar solvers themselves.
+cache); the default tier runs cold, warm and corrupt entries, the slow tier a user's cache, an
+unusable directory, a full disk, two processes at once and the scalar solvers themselves.
 """
 import json
 import os
@@ -97,6 +98,7 @@ def test_on_by_default_then_warm(filled):
     assert filled.is_dir()
 
 
+@pytest.mark.slow  # a fresh process each (the default tier keeps cold/warm/corrupt)
 def test_user_cache_is_respected(tmp_path, reference):
     mine, users = tmp_path / "mine", tmp_path / "users"
     r = run(mine, user_dir=str(users))
@@ -117,6 +119,7 @@ def test_corrupt_entries(filled, reference):
     assert again["vals"] == reference and again["warnings"] == 0
 
 
+@pytest.mark.slow  # a fresh process each (the default tier keeps cold/warm/corrupt)
 def test_unusable_directory(tmp_path, reference):
     """A cache path below a regular file cannot be created (this also holds for root, for whom
     permission bits do not stop writes): one warning, compiled without a cache."""
@@ -127,6 +130,7 @@ def test_unusable_directory(tmp_path, reference):
     assert r["vals"] == reference and r["warnings"] == 1
 
 
+@pytest.mark.slow  # a fresh process each (the default tier keeps cold/warm/corrupt)
 def test_full_disk(tmp_path, reference):
     """Writes fail as on a full disk (RLIMIT_FSIZE below the size of an entry, SIGXFSZ ignored, so
     write() fails with EFBIG): one warning, the cache is switched off, the result is unchanged."""
@@ -135,6 +139,7 @@ def test_full_disk(tmp_path, reference):
     assert r["status"]["source"] == "unusable"
 
 
+@pytest.mark.slow  # a fresh process each (the default tier keeps cold/warm/corrupt)
 def test_two_processes_fill_it_at_once(tmp_path, reference):
     d = tmp_path / "c"
     procs = [_run(d) for _ in range(2)]
