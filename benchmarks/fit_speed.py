@@ -16,7 +16,7 @@ compare the columns of one run, printed side by side):
 * ``jaxcouette fit data.csv`` (10 points of γ with errors, ``--params alpha``) in a fresh process,
   warm cache;
 * the SciPy fit: ``scipy.optimize.least_squares`` on the residuals of
-  :func:`jaxcouette.reference.gamma_sp` / :func:`~jaxcouette.reference.chi_sp` (``quad`` +
+  ``gamma_sp`` / ``chi_sp`` of tests/references/reference.py (``quad`` +
   ``brentq``: what one writes without jaxcouette), same data, its errors from (JᵀJ)⁻¹ at the
   optimum; estimates and errors of both are printed and must agree.
 
