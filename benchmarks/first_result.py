@@ -112,8 +112,10 @@ print(g, c)
 
 
 def run(argv, env):
+    # an older checkout runs from its own directory: `python -c` puts the working directory first on
+    # sys.path, ahead of PYTHONPATH, so from ROOT it would import this tree's package
     t0 = time.perf_counter()
-    p = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=ROOT)
+    p = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=env.get("PYTHONPATH") or ROOT)
     dt = time.perf_counter() - t0
     if p.returncode != 0:
         raise RuntimeError(" ".join(map(str, argv[:3])) + "\n" + p.stderr[-3000:])
