@@ -49,6 +49,44 @@ from jaxcouette.metadata import jsonable, machine_line, run_metadata  # noqa: E4
 FIELDS = ("a", "gamma", "chi", "eta", "N1")
 HERE = os.path.dirname(os.path.abspath(__file__))
 
+#: The grid of issue 25 (gk, α = α12 = 0.5, Δt = 0.01, blocks of 25 steps from step 1500 on; one
+#: ensemble of ``--members`` identical members per setting): few (20) and many (200) particles per
+#: cell, with and without tracers (μ = 2), one hard-sphere scene; every setting analysed over a
+#: short window (the schedule of ``jaxcouette figures``: 2500 sampled steps after 1500) and a long one.
+SETTINGS = {
+    "bgk_tracer_20": dict(collisions="bgk", wall_speed=14.0, length=8.0, particles=1000, cells=50,
+                          mass_ratio=2.0, steps=20_000,
+                          windows=(("short", 1500, 4000, 1), ("steady_short", 8000, 10_500, 1),
+                                   ("long", 8000, 20_000, 5))),
+    "bgk_tracer_200": dict(collisions="bgk", wall_speed=14.0, length=8.0, particles=4000, cells=20,
+                           mass_ratio=2.0, steps=10_000,
+                           windows=(("short", 1500, 4000, 1), ("long", 4000, 10_000, 2))),
+    "bgk_gas_40": dict(collisions="bgk", wall_speed=20.0, length=8.0, particles=2000, cells=50,
+                       mass_ratio=None, steps=10_000,
+                       windows=(("short", 1500, 4000, 1), ("long", 4000, 10_000, 2))),
+    "hs_tracer_20": dict(collisions="hard_spheres", wall_speed=14.0, length=8.0, particles=1000, cells=50,
+                         mass_ratio=2.0, steps=10_000,
+                         windows=(("short", 1500, 4000, 1), ("long", 4000, 10_000, 2))),
+}
+
+
+def simulate_setting(name, members, key, cache, block_steps=25, transient=1500):
+    """One ensemble of ``members`` identical members of setting ``name`` (one compiled program),
+    sampled in blocks of ``block_steps`` steps from ``transient`` on; saved to ``cache``."""
+    st = SETTINGS[name]
+    extra = {} if st["mass_ratio"] is None else dict(mass_ratio=st["mass_ratio"])
+    scene, params = dsmc.couette(alpha=0.5, wall_speed=[st["wall_speed"]] * members, length=st["length"],
+                                 particles=st["particles"], cells=st["cells"], dt=0.01,
+                                 collisions=st["collisions"], **extra)
+    blocks = (st["steps"] - transient) // block_steps
+    t = time.time()
+    res = dsmc.simulate(scene, params, key=key, steps=st["steps"], transient=transient, blocks=blocks,
+                        progress=True)
+    wall = time.time() - t
+    os.makedirs(os.path.dirname(os.path.abspath(cache)), exist_ok=True)
+    res.save(cache)
+    return res, wall
+
 
 def windows(args):
     """(name, first step, end step, merge) of the analysed windows (those the run covers)."""

@@ -32,8 +32,11 @@ autocorrelation of the series. The analysis here, in three steps:
    the window W is the first one with :math:`g(W) = e^{-W/\tau_W} - \tau_W/\sqrt{WN} < 0`,
    :math:`\tau_W = S/\ln\frac{2\hat\tau(W)+1}{2\hat\tau(W)-1}` (S = :data:`WINDOW_S` = 3): where the systematic
    error of the truncation, ~exp(−W/τ), meets the statistical one, ~√(W/N). With
-   :math:`C(W) = \hat\Gamma(0) + 2\sum_{t\le W}\hat\Gamma(t)` corrected for the subtracted mean,
-   :math:`C' = C\,(1 + (2W+1)/N)`,
+   :math:`C(W) = \hat\Gamma(0) + 2\sum_{t\le W}\hat\Gamma(t)` corrected for the subtracted mean
+   (each :math:`\hat\Gamma(t)` is low by :math:`\approx\sigma^2_{\bar z}`, so
+   :math:`E\,C(W) \approx C'(1 - (2W+1)/N)`),
+   :math:`C' = C/(1 - (2W+1)/N)` (until issue 25 the first-order :math:`C(1 + (2W+1)/N)`, low by
+   :math:`((2W+1)/N)^2`: 6 % at W = 12, N = 100),
 
    .. math::
 
@@ -203,7 +206,8 @@ def autocorrelation_error(x, *, S: float = WINDOW_S, min_neff: float = MIN_NEFF)
             continue
         W, found = _window(g / g[0], N, S)
         C = g[0] + 2 * np.sum(g[1:W + 1])
-        Cc = C * (1 + (2 * W + 1) / N)
+        # (series of < 4 samples, where 2W + 1 >= N: the first-order factor; flagged too short anyway)
+        Cc = C / (1 - (2 * W + 1) / N) if 2 * W + 1 < N else C * (1 + (2 * W + 1) / N)
         v = g[0] + C / N
         if Cc < v:  # τ_int < 1/2: an apparent anticorrelation of the blocks (noise of short series)
             Cc = v  # never below the independent-block (jackknife) error
@@ -411,14 +415,33 @@ def ensemble_error(values, groups=None, axis=0):
     return np.moveaxis(out, 0, axis)
 
 
-def warn_if_too_short(too_short: dict, neff: dict, *, what="run", stacklevel=3) -> bool:
+def warn_if_too_short(too_short: dict, neff: dict, *, tau: dict = None, block_steps=None, what="run",
+                      stacklevel=3) -> bool:
     """Issue one :class:`ShortRunWarning` naming the quantities (``name -> bool array``) whose
-    error cannot be estimated from the run itself (with their smallest N_eff); True if warned."""
-    bad = {k: float(np.nanmin(np.where(np.asarray(v), np.asarray(neff[k], dtype=float), np.inf)))
-           for k, v in too_short.items() if np.any(v)}
+    error cannot be estimated from the run itself, with their smallest N_eff and (``tau``: name ->
+    τ_int in blocks) the largest measured τ_int among the flagged members, in blocks and (with
+    ``block_steps``, steps per block) in steps; True if warned."""
+    bad = {}
+    for k, v in too_short.items():
+        v = np.asarray(v)
+        if not np.any(v):
+            continue
+        n = float(np.nanmin(np.where(v, np.asarray(neff[k], dtype=float), np.inf)))
+        t = np.nan
+        if tau is not None and k in tau:
+            tv = np.where(v, np.asarray(tau[k], dtype=float), -np.inf)
+            t = float(np.nanmax(tv)) if np.any(np.isfinite(tv)) else np.nan
+        bad[k] = (n, t)
+
+    def describe(k, n, t):
+        parts = [f"N_eff {n:.0f}"] if np.isfinite(n) else []
+        if np.isfinite(t):
+            parts.append(f"τ_int {t:.1f} blocks" + (f" = {t * block_steps:.0f} steps" if block_steps else ""))
+        return f"{k} ({', '.join(parts)})" if parts else k
+
     if not bad:
         return False
-    names = ", ".join(f"{k} (N_eff {n:.0f})" if np.isfinite(n) else k for k, n in bad.items())
+    names = ", ".join(describe(k, n, t) for k, (n, t) in bad.items())
     warnings.warn(f"{what} too short to estimate its own error for {names}: fewer than "
                   f"{MIN_NEFF:.0f} effective independent samples or {MIN_BLOCKS} blocks, or no "
                   "autocorrelation window within a quarter of the run. The errors are then too "

@@ -46,7 +46,7 @@ import numpy as np
 
 from .._validate import scalar
 from . import errors as _errors
-from .histograms import reduce_histograms
+from .histograms import histogram_flags, reduce_histograms
 
 __all__ = ["GAS_FIELDS", "IMPURITY_FIELDS", "Measurement", "RunInfo", "Jackknife", "TheoryComparison",
            "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory", "fit_data"]
@@ -273,13 +273,14 @@ jax.tree_util.register_dataclass(Measurement, data_fields=list(_DATA) + ["veloci
 class Jackknife(NamedTuple):
     """Block analysis of an estimator (see :func:`jackknife`): per key the ``value`` (all blocks),
     its correlation-aware ``error``, the delete-one-block ``replicates`` (B, ...), the effective
-    samples ``neff`` and the ``too_short`` flags (:mod:`~jaxcouette.dsmc.errors`)."""
+    samples ``neff``, the ``too_short`` flags and τ_int in blocks, ``tau`` (:mod:`~jaxcouette.dsmc.errors`)."""
 
     value: dict
     error: dict
     replicates: dict
     neff: dict = None
     too_short: dict = None
+    tau: dict = None
 
     def covariance(self, x, y):
         """Covariance of two estimates from their pseudo-values (same analysis as the errors)."""
@@ -336,16 +337,16 @@ def _fit_covariance(z):
 
 
 def _analyse(full, reps):
-    """(error, neff, too_short) per key of (full, delete-one replicates) dicts."""
-    err, neff, short = {}, {}, {}
+    """(error, neff, too_short, tau) per key of (full, delete-one replicates) dicts."""
+    err, neff, short, tau = {}, {}, {}, {}
     for k, v in full.items():
         if reps[k].shape[0] < 2:
-            err[k] = neff[k] = np.full(np.shape(v), np.nan)
+            err[k] = neff[k] = tau[k] = np.full(np.shape(v), np.nan)
             short[k] = np.ones(np.shape(v), dtype=bool)
             continue
         se = _errors.autocorrelation_error(_pseudo(v, reps[k], 0))
-        err[k], neff[k], short[k] = se.error, se.neff, se.too_short
-    return err, neff, short
+        err[k], neff[k], short[k], tau[k] = se.error, se.neff, se.too_short, se.tau
+    return err, neff, short, tau
 
 
 def jackknife(estimator, sums: dict) -> Jackknife:
@@ -356,8 +357,8 @@ def jackknife(estimator, sums: dict) -> Jackknife:
 
     ``sums``: species -> (blocks, C, k). Values may be scalars or arrays (handled elementwise)."""
     full, rep = _errors.delete_one_replicates(estimator, sums)
-    err, neff, short = _analyse(full, rep)
-    return Jackknife(full, err, rep, neff, short)
+    err, neff, short, tau = _analyse(full, rep)
+    return Jackknife(full, err, rep, neff, short, tau)
 
 
 def cell_moments(S, columns, *, samples, particles, mass=1.0):
@@ -533,6 +534,7 @@ def _measure_one(result, bulk_fraction, centre_exclusion):
     out["replicates"] = {k: jk.replicates[k] for k in GAS_FIELDS + IMPURITY_FIELDS}
     out["too_short"] = {k: np.asarray(jk.too_short[k]) & np.isfinite(jk.value[k])
                         for k in GAS_FIELDS + IMPURITY_FIELDS}
+    out["tau"] = {k: np.asarray(jk.tau[k]) for k in GAS_FIELDS + IMPURITY_FIELDS}
     return out
 
 
@@ -578,9 +580,9 @@ def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2
                 r[k + "_ens_err"] = e
     vals = {k: np.asarray(stack([r[k] for r in rows]), dtype=float) for k in _VALUES}
     names = GAS_FIELDS + IMPURITY_FIELDS
-    _errors.warn_if_too_short({k: np.stack([r["too_short"][k] for r in rows]) for k in names},
-                              {k: vals[k + "_neff"] for k in names},
-                              what=f"DSMC run ({result.blocks} blocks)")
+    short = {k: np.stack([r["too_short"][k] for r in rows]) for k in names}
+    neff = {k: vals[k + "_neff"] for k in names}
+    tau = {k: np.stack([r["tau"][k] for r in rows]) for k in names}
     vals["replicates"] = {k: np.asarray(stack([r["replicates"][k] for r in rows]), dtype=float)
                           for k in GAS_FIELDS + IMPURITY_FIELDS}
     if result.scene.scalar_tracer:  # one tracer declared as a number: scalar impurity fields (numpy rule)
@@ -594,6 +596,12 @@ def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2
     hist = None
     if getattr(result, "histograms", None) is not None:
         hist = reduce_histograms(result.scene, result.histograms, result.ensemble_shape)
+        hs, hn, ht = histogram_flags(hist)
+        short.update(hs)
+        neff.update(hn)
+        tau.update(ht)
+    _errors.warn_if_too_short(short, neff, tau=tau, block_steps=result.samples_per_block * result.scene.sample_every,
+                              what=f"DSMC run ({result.blocks} blocks)")
     return Measurement(**vals, params=result.params, scene=result.scene, run=run, velocity_histograms=hist)
 
 

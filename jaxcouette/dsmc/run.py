@@ -39,7 +39,7 @@ from .._config import check_float64
 from .._validate import scalar
 from ..metadata import run_metadata
 from .params import Params, check_params
-from .histograms import histogram_counts
+from .histograms import carry_frame, histogram_counts, histogram_width
 from .scene import Scene
 from .step import (SpeciesState, State, as_key, draw_tables, grow_budgets, init_state, table_caps,
                    step_with_tables, table_budgets)
@@ -116,7 +116,7 @@ def _member_chunk(scene, budgets, state, acc, params, n_groups, group_len, sampl
         pre = st
         st, tables, sums, cnt = advance(st, tables, True)
         if scene.velocity_histograms is not None:  # opt-in: off, the program is unchanged
-            sums = tuple(sums) + histogram_counts(scene, params, pre)
+            sums = tuple(sums) + histogram_counts(scene, params, pre, acc[len(scene.species):])
         acc = tuple(a + jnp.where(sample, s, 0.0) for a, s in zip(acc, sums))
         return st, tables, acc, jnp.maximum(mx, cnt)
 
@@ -405,7 +405,7 @@ def zeros_acc(scene, E):
     acc = tuple(jnp.zeros((E, scene.ncells, len(scene.sample_columns)), jnp.float64)
                 for _ in scene.species)
     if scene.velocity_histograms is not None:  # then one (1, width) count vector per species
-        acc = acc + tuple(jnp.zeros((E, 1, scene.velocity_histograms.width), jnp.float64)
+        acc = acc + tuple(jnp.zeros((E, 1, histogram_width(scene)), jnp.float64)
                           for _ in scene.species)
     return acc
 
@@ -519,7 +519,7 @@ def _execute(run: _Run, *, devices, progress, checkpoint, checkpoint_every, t_st
             label = f"block {b + 1}/{plan.blocks}"
             if (run.position - plan.transient) % plan.block_len == 0:
                 run.blocks_done.append(tuple(_host(a, E) for a in run.acc))
-                run.acc = zeros_acc(scene, E)
+                run.acc = carry_frame(scene, zeros_acc(scene, E), run.blocks_done[-1])  # histogram frame
         report(label, force=run.position == plan.steps)
         due = (run.position - last_ckpt_pos >= ck_every if ck_unit == "steps"
                else time.perf_counter() - last_ckpt >= ck_every)

@@ -232,4 +232,6 @@ class Scene:
         d["sample"] = tuple(d["sample"])
         d["model"] = model_from_dict(d.get("model", "gk"))
         d.setdefault("scalar_tracer", False)
+        if isinstance(d.get("velocity_histograms"), dict):  # written before the "run" reduction
+            d["velocity_histograms"] = {"reduction": "cell", **d["velocity_histograms"]}
         return Scene(**d)
