@@ -1,33 +1,34 @@
-"""Are the DSMC error bars right? Independent replicates against the reported errors.
+"""Are the DSMC error bars right? Independent replicates against the reported errors, on a grid.
 
-One ensemble of E independent members with identical parameters (Couette, gk, α = α12 = 0.5,
-μ = 2, U_w = 14, L_sim = 8, Δt = 0.01, 100 cells — the state of issue 19's measurement), one
-compiled program, sampled from step ``--transient`` on in fine blocks of ``--block-steps`` steps.
-The first steps of a run do not depend on how long it goes on (random numbers depend only on
-(key, step, species, event, row)), so windows of the block sums *are* the shorter runs:
+Per setting of :data:`SETTINGS` (issue 25: gk, α = α12 = 0.5, Δt = 0.01; few (20) and many (200)
+particles per cell, with and without a μ = 2 tracer, one hard-sphere scene) one ensemble of
+``--members`` (default 64) independent members with identical parameters, one compiled program,
+sampled from step 1500 on in fine blocks of 25 steps. The first steps of a run do not depend on how
+long it goes on (random numbers depend only on (key, step, species, event, row)), so windows of the
+block sums *are* the shorter runs:
 
 * ``short``: the schedule of ``jaxcouette figures`` (4000 steps, transient 3/8 = 1500): window
-  [1500, 4000);
-* ``short_steady``: the same 2500 sampled steps after the transient of the long run: [8000, 10500);
-* ``long``: the convergence study's schedule (20 000 steps, transient 2/5 = 8000): [8000, 20000),
-  the fine blocks merged 5 by 5 (96 blocks of 125 steps).
+  [1500, 4000), 100 blocks of 25 steps;
+* ``steady_short``: the same 2500 sampled steps later ([8000, 10500), the first setting only);
+* ``long``: the rest of the run after a long transient ([4000, 10000) in 120 blocks of 50 steps;
+  [8000, 20000) in 96 blocks of 125 steps for the first setting).
 
 For each window and each of a, γ, χ, η*, N1: the scatter of the E member values (standard
-deviation, ddof = 1: the assumption-free ensemble error) over the rms reported error — the new
-correlation-aware error (dsmc.measure, jaxcouette.dsmc.errors) and the old 10-block jackknife
+deviation, ddof = 1: the assumption-free ensemble error) over the rms reported error — the
+correlation-aware error of dsmc.measure (jaxcouette.dsmc.errors) and the old 10-block jackknife
 (the same window in 10 blocks, (B−1)/B Σ(θ_(b) − θ̄)²) — with the ratio's own uncertainty
-ratio/√(2(E−1)), the mean N_eff, the fraction of members whose error was flagged too short, and
-the drift of the ensemble mean between the window's halves (a stationarity check, in units of
-its error). Right errors give ratios near 1; the issue asks for [0.75, 1.33].
+ratio/√(2(E−1)) (±9 % at 64 members), the mean N_eff, the share of members whose field was flagged
+too short and of members whose run warns at all (any field flagged: the ShortRunWarning a single
+run of that length gives), and the drift of the ensemble mean between the window's halves (a
+stationarity check, in units of its error). Right errors give ratios near 1; issue 25 asks for
+[0.8, 1.25].
 
-    nice -n 10 python benchmarks/dsmc_error_bars.py                 # 32 members, 2000 particles/species
-    nice -n 10 python benchmarks/dsmc_error_bars.py --particles 4000 --steps 4000 --tag n4000 \
-        --cache out/dsmc_error_bars_n4000.npz                       # issue 19's run: the short window only
-    nice -n 10 python benchmarks/dsmc_error_bars.py --fit           # fit_restitution: new vs old errors
-    python benchmarks/dsmc_error_bars.py --analyse                  # re-analyse the saved block sums
+    nice -n 10 python benchmarks/dsmc_error_bars.py --simulate bgk_tracer_20   # one setting (64 members)
+    python benchmarks/dsmc_error_bars.py --analyse                           # every simulated setting
+    nice -n 10 python benchmarks/dsmc_error_bars.py --fit                    # fit_restitution: new vs old errors
 
-Writes benchmarks/results/dsmc_error_bars.csv and .json (settings, versions, machine); the block
-sums are kept in ``--cache`` (default out/dsmc_error_bars.npz) for ``--analyse``.
+Writes benchmarks/results/dsmc_error_bars_grid.csv and .json (settings, versions, machine); the
+block sums of each setting are kept in ``--cache-dir`` (default out/errbars/<setting>.npz).
 """
 import argparse
 import csv
@@ -44,6 +45,7 @@ import numpy as np  # noqa: E402
 
 from jaxcouette import dsmc  # noqa: E402
 from jaxcouette.dsmc import errors as E  # noqa: E402
+from jaxcouette.dsmc import load_result  # noqa: E402
 from jaxcouette.metadata import jsonable, machine_line, run_metadata  # noqa: E402
 
 FIELDS = ("a", "gamma", "chi", "eta", "N1")
@@ -88,12 +90,6 @@ def simulate_setting(name, members, key, cache, block_steps=25, transient=1500):
     return res, wall
 
 
-def windows(args):
-    """(name, first step, end step, merge) of the analysed windows (those the run covers)."""
-    ws = [("short", args.transient, 4000, 1), ("short_steady", 8000, 10500, 1), ("long", 8000, 20_000, 5)]
-    return [w for w in ws if w[2] <= args.steps]
-
-
 def window_result(res, start, end, merge):
     """The run restricted to sampled steps [start, end), fine blocks merged ``merge`` at a time."""
     bs = res.samples_per_block * res.scene.sample_every
@@ -119,6 +115,8 @@ def old_jackknife(m):
     for k in FIELDS:
         rep = np.asarray(m.replicates[k], dtype=float)
         rep = rep[..., 0] if rep.ndim == 3 else rep  # (E, B): the first impurity species
+        if rep.shape[-1] == 0 or not np.all(np.isfinite(rep)):
+            continue
         B = rep.shape[1]
         out[k] = np.sqrt((B - 1) / B * np.sum((rep - rep.mean(1, keepdims=True)) ** 2, axis=1))
     return out
@@ -139,6 +137,8 @@ def covariance_rows(name, m):
     the correlation coefficients (reported: mean of cov/(σ_x σ_y); members: np.corrcoef)."""
     out = []
     for x, y, f in COVARIANCES:
+        if not np.all(np.isfinite(first(getattr(m, y)))) or not np.all(np.isfinite(first(getattr(m, f)))):
+            continue
         vx, vy = first(getattr(m, x)), first(getattr(m, y))
         c = first(getattr(m, f))
         r = c / (first(getattr(m, x + "_err")) * first(getattr(m, y + "_err")))
@@ -149,10 +149,10 @@ def covariance_rows(name, m):
     return out
 
 
-def analyse(res, args):
+def analyse(res, windows, setting=""):
     rows, notes, covs = [], {}, []
     bs = res.samples_per_block * res.scene.sample_every
-    for name, start, end, merge in windows(args):
+    for name, start, end, merge in windows:
         sub = window_result(res, start, end, merge)
         m, warned = quiet_measure(sub)
         notes[name] = warned
@@ -163,19 +163,25 @@ def analyse(res, args):
         h1, _ = quiet_measure(window_result(res, start, mid, merge))
         h2, _ = quiet_measure(window_result(res, mid, end, merge))
         Em = len(first(m.a))
-        for k in FIELDS:
+        fields = [k for k in FIELDS if np.all(np.isfinite(first(getattr(m, k))))]
+        shorts = {}
+        for k in fields:
+            z = E.pseudo_values(np.asarray(getattr(m, k), float), m.replicates[k], axis=1)
+            z = z[..., 0] if z.ndim == 3 else z
+            shorts[k] = np.array([E.autocorrelation_error(z[i]).too_short for i in range(Em)])
+        run_warned = np.any(np.stack(list(shorts.values())), axis=0)
+        for k in fields:
             v, e = first(getattr(m, k)), first(getattr(m, k + "_err"))
             scatter = float(np.std(v, ddof=1))
             rms_new, rms_old = float(np.sqrt(np.mean(e ** 2))), float(np.sqrt(np.mean(old[k] ** 2)))
             d = first(getattr(h2, k)) - first(getattr(h1, k))
-            z = E.pseudo_values(np.asarray(getattr(m, k), float), m.replicates[k], axis=1)
-            short = np.array([E.autocorrelation_error(z[i]).too_short for i in range(Em)])
             rows.append(dict(
-                window=name, start=start, end=end, blocks=sub.blocks, block_steps=sub.samples_per_block * 5,
-                field=k, members=Em, mean=float(np.mean(v)), scatter=scatter,
-                rms_err=rms_new, ratio=scatter / rms_new, ratio_unc=scatter / rms_new / np.sqrt(2 * (Em - 1)),
-                rms_err_old=rms_old, ratio_old=scatter / rms_old, neff=float(np.mean(first(getattr(m, k + "_neff")))),
-                too_short=float(np.mean(first(short))), ens_err=float(first(getattr(m, k + "_ens_err"))[0]),
+                setting=setting, window=name, start=start, end=end, blocks=sub.blocks,
+                block_steps=sub.samples_per_block * res.scene.sample_every, field=k, members=Em,
+                mean=float(np.mean(v)), scatter=scatter, rms_err=rms_new, ratio=scatter / rms_new,
+                ratio_unc=scatter / rms_new / np.sqrt(2 * (Em - 1)), rms_err_old=rms_old, ratio_old=scatter / rms_old,
+                neff=float(np.mean(first(getattr(m, k + "_neff")))), too_short=float(np.mean(shorts[k])),
+                run_warned=float(np.mean(run_warned)), ens_err=float(first(getattr(m, k + "_ens_err"))[0]),
                 half_drift=float(np.mean(d)), half_drift_sigma=float(np.mean(d) / (np.std(d, ddof=1) / np.sqrt(Em)))))
     return rows, notes, covs
 
@@ -232,65 +238,66 @@ def fit_side_by_side(args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--members", type=int, default=32)
-    ap.add_argument("--particles", type=int, default=2000, help="particles per species")
-    ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--transient", type=int, default=1500)
-    ap.add_argument("--block-steps", type=int, default=25)
-    ap.add_argument("--key", type=int, default=19)
-    ap.add_argument("--cache", default=os.path.join("out", "dsmc_error_bars.npz"))
+    ap.add_argument("--simulate", choices=list(SETTINGS), default=None, help="simulate one setting")
+    ap.add_argument("--members", type=int, default=64)
+    ap.add_argument("--key", type=int, default=None, help="default: 25 + the setting's index")
+    ap.add_argument("--cache-dir", default=os.path.join("out", "errbars"))
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
-    ap.add_argument("--analyse", action="store_true", help="only re-analyse the cached block sums")
-    ap.add_argument("--tag", default="", help="suffix of the result files (dsmc_error_bars_TAG.csv)")
+    ap.add_argument("--analyse", action="store_true", help="analyse every simulated setting of --cache-dir")
     ap.add_argument("--fit", action="store_true",
                     help="instead: examples/fit_restitution.py's fits with the new and with the old errors")
     args = ap.parse_args()
     if args.fit:
         return fit_side_by_side(args)
-    settings = dict(alpha=0.5, alpha12=0.5, mass_ratio=2.0, wall_speed=14.0, length=8.0, dt=0.01, cells=100,
-                    model="gk", members=args.members, particles=args.particles, steps=args.steps,
-                    transient=args.transient, block_steps=args.block_steps, key=args.key)
-    if args.analyse:
-        res = dsmc.load_result(args.cache)
-        wall = res.wall_time
-    else:
-        scene, params = dsmc.couette(alpha=0.5, wall_speed=[14.0] * args.members, length=8.0,
-                                     particles=args.particles, mass_ratio=2.0, cells=100, dt=0.01)
-        blocks = (args.steps - args.transient) // args.block_steps
+    if args.simulate:
+        key = 25 + list(SETTINGS).index(args.simulate) if args.key is None else args.key
         t = time.time()
-        res = dsmc.simulate(scene, params, key=args.key, steps=args.steps, transient=args.transient,
-                            blocks=blocks, progress=True)
-        wall = time.time() - t
-        os.makedirs(os.path.dirname(os.path.abspath(args.cache)), exist_ok=True)
-        res.save(args.cache)
-    assert res.transient == args.transient and res.samples_per_block * 5 == args.block_steps
+        res, wall = simulate_setting(args.simulate, args.members, key, os.path.join(args.cache_dir, f"{args.simulate}.npz"))
+        with open(os.path.join(args.cache_dir, f"{args.simulate}.json"), "w") as f:
+            json.dump(dict(setting=args.simulate, members=args.members, key=key, wall=wall, machine=machine_line(),
+                           load=os.getloadavg()), f)
+        print(f"{args.simulate}: {wall:.0f} s; {machine_line()}; load {os.getloadavg()[0]:.1f}")
+    if not args.analyse:
+        return
+    rows, notes, covs, info = [], {}, [], {}
     t = time.time()
-    rows, notes, covs = analyse(res, args)
+    for name, st in SETTINGS.items():
+        path = os.path.join(args.cache_dir, f"{name}.npz")
+        if not os.path.exists(path):
+            continue
+        res = load_result(path)
+        side = os.path.join(args.cache_dir, f"{name}.json")
+        info[name] = dict({k: v for k, v in st.items() if k != "windows"},
+                          **(json.load(open(side)) if os.path.exists(side) else {}))
+        r, n, c = analyse(res, st["windows"], name)
+        rows += r
+        notes[name] = n
+        covs += [dict(c_, setting=name) for c_ in c]
     t_an = time.time() - t
     os.makedirs(args.out, exist_ok=True)
-    stem = os.path.join(args.out, "dsmc_error_bars" + (f"_{args.tag}" if args.tag else ""))
+    stem = os.path.join(args.out, "dsmc_error_bars_grid")
     with open(stem + ".csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    meta = run_metadata(**settings, simulation_seconds=wall, analysis_seconds=t_an, machine=machine_line(),
-                        windows=[dict(zip(("name", "start", "end", "merge"), x)) for x in windows(args)],
-                        window_s=E.WINDOW_S, min_neff=E.MIN_NEFF, short_run_warnings=notes)
+    meta = run_metadata(settings=info, alpha=0.5, alpha12=0.5, model="gk", dt=0.01, transient=1500, block_steps=25,
+                        analysis_seconds=t_an, machine=machine_line(), window_s=E.WINDOW_S, min_neff=E.MIN_NEFF,
+                        short_run_warnings=notes)
     with open(stem + ".json", "w") as f:
         json.dump(jsonable(dict(meta, rows=rows, covariances=covs)), f, indent=1)
-    print(f"{machine_line()}; simulation {wall:.0f} s, analysis {t_an:.0f} s")
-    print("| window | blocks | field | scatter / rms error (new) | old 10-block jackknife | N_eff | flagged | "
-          "half drift (σ) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"{machine_line()}; analysis {t_an:.0f} s")
+    print("| setting | window | blocks | field | scatter / rms error | old 10-block jackknife | N_eff | field flagged | "
+          "run warns | half drift (σ) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['window']} | {r['blocks']}×{r['block_steps']} | {r['field']} | {r['ratio']:.2f} ± "
+        print(f"| {r['setting']} | {r['window']} | {r['blocks']}×{r['block_steps']} | {r['field']} | {r['ratio']:.2f} ± "
               f"{r['ratio_unc']:.2f} | {r['ratio_old']:.2f} | {r['neff']:.0f} | {100 * r['too_short']:.0f} % | "
-              f"{r['half_drift_sigma']:+.1f} |")
-    print("\n| window | pair | correlation: reported (mean) | members (± unc.) | covariance: reported | members |")
-    print("|---|---|---|---|---|---|")
+              f"{100 * r['run_warned']:.0f} % | {r['half_drift_sigma']:+.1f} |")
+    print("\n| setting | window | pair | correlation: reported (mean) | members (± unc.) |")
+    print("|---|---|---|---|---|")
     for c in covs:
-        print(f"| {c['window']} | {c['pair']} | {c['reported_corr']:+.2f} | {c['ensemble_corr']:+.2f} ± "
-              f"{c['ensemble_corr_unc']:.2f} | {c['reported_cov']:.3g} | {c['ensemble_cov']:.3g} |")
+        print(f"| {c['setting']} | {c['window']} | {c['pair']} | {c['reported_corr']:+.2f} | {c['ensemble_corr']:+.2f} ± "
+              f"{c['ensemble_corr_unc']:.2f} |")
 
 
 if __name__ == "__main__":

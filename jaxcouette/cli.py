@@ -10,6 +10,8 @@ Subcommands::
     jaxcouette simulate ... --checkpoint run.ckpt.npz      # restart file; the same command again resumes it
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
+    jaxcouette distributions --out DIR [--particles 20000] [--no-hard-spheres] [--no-negative-gamma]
+                                                          # DSMC velocity histograms vs the exact distribution
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -328,6 +330,21 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_distributions(args):
+    from . import distribution_figures as D
+
+    if args.steps < 400 or args.neg_steps < 400:
+        raise CLIError("--steps and --neg-steps must be >= 400")
+    paths = D.make_distributions(args.out, particles=args.particles, steps=args.steps, key=args.key,
+                                 cells=args.cells, hard_spheres=not args.no_hard_spheres,
+                                 hs_particles=args.hs_particles or args.particles, negative_gamma=not args.no_negative_gamma,
+                                 neg_particles=args.neg_particles or args.particles, neg_steps=args.neg_steps,
+                                 progress=True)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     p = _Parser(prog=PROG, description="Nonlinear Couette flow of a granular gas and a granular "
@@ -440,6 +457,26 @@ def build_parser():
     c.add_argument("--no-kinetic-model", action="store_true", help="skip the kinetic-model DSMC")
     c.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     c.set_defaults(func=cmd_compare)
+
+    d = sub.add_parser("distributions", help="velocity distributions: DSMC histograms vs the exact distribution",
+                       description="Velocity histograms of DSMC runs against the exact distribution of the bulk "
+                                   "solution at the measured a (alpha = alpha12 = 0.5): the kinetic model's gas and "
+                                   "tracers (mu = 2, 0.5) at run B2 (c_x, c_y marginals with pulls, the joint "
+                                   "(c_x, c_y) density), inelastic hard spheres against the model's distribution, and "
+                                   "the gamma < 0 branch in channels of increasing width against the c^-3 tail. PNG + "
+                                   "CSV + JSON in --out.")
+    d.add_argument("--out", required=True, help="output directory")
+    d.add_argument("--particles", type=_positive_int, default=20_000, help="particles per species (kinetic model)")
+    d.add_argument("--steps", type=_positive_int, default=10_000, help="steps of the B2 runs (3/8 transient)")
+    d.add_argument("--cells", type=_positive_int, default=50, help="cells of the B2 runs (5 per unit length below)")
+    d.add_argument("--key", type=int, default=0, help="random seed")
+    d.add_argument("--hs-particles", type=_positive_int, default=10_000,
+                   help="hard-sphere particles per species")
+    d.add_argument("--neg-particles", type=_positive_int, default=20_000, help="gas particles of the gamma < 0 channels")
+    d.add_argument("--neg-steps", type=_positive_int, default=30_000, help="steps of the gamma < 0 channels")
+    d.add_argument("--no-hard-spheres", action="store_true", help="skip the hard-sphere run")
+    d.add_argument("--no-negative-gamma", action="store_true", help="skip the gamma < 0 channels")
+    d.set_defaults(func=cmd_distributions)
     return p
 
 
@@ -457,7 +494,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, distributions); see 'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)

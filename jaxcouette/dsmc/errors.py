@@ -20,23 +20,24 @@ autocorrelation of the series. The analysis here, in three steps:
    coefficient, a difference to the theory at the measured a) has its own pseudo-values from its
    own replicates; nothing else is assumed about f.
 
-2. **Autocorrelation with an automatic window** (Madras & Sokal 1988; Wolff 2004, "Monte Carlo
-   errors with less errors", Comput. Phys. Commun. 156, 143 — the Γ-method). For a series
-   :math:`z_1..z_N`
+2. **Autocorrelation with an automatic window** (Madras & Sokal 1988, J. Stat. Phys. 50, 109; the
+   Γ-method of Wolff 2004, "Monte Carlo errors with less errors", Comput. Phys. Commun. 156, 143). For a
+   series :math:`z_1..z_N`
 
    .. math::
 
        \hat\Gamma(t) = \frac{1}{N-t}\sum_{i=1}^{N-t}(z_i-\bar z)(z_{i+t}-\bar z),\qquad
        \hat\tau_{\rm int}(W) = \frac12 + \sum_{t=1}^{W}\frac{\hat\Gamma(t)}{\hat\Gamma(0)},
 
-   the window W is the first one with :math:`g(W) = e^{-W/\tau_W} - \tau_W/\sqrt{WN} < 0`,
-   :math:`\tau_W = S/\ln\frac{2\hat\tau(W)+1}{2\hat\tau(W)-1}` (S = :data:`WINDOW_S` = 3): where the systematic
-   error of the truncation, ~exp(−W/τ), meets the statistical one, ~√(W/N). With
-   :math:`C(W) = \hat\Gamma(0) + 2\sum_{t\le W}\hat\Gamma(t)` corrected for the subtracted mean
-   (each :math:`\hat\Gamma(t)` is low by :math:`\approx\sigma^2_{\bar z}`, so
-   :math:`E\,C(W) \approx C'(1 - (2W+1)/N)`),
-   :math:`C' = C/(1 - (2W+1)/N)` (until issue 25 the first-order :math:`C(1 + (2W+1)/N)`, low by
-   :math:`((2W+1)/N)^2`: 6 % at W = 12, N = 100),
+   the window W is the first one with :math:`W \ge c\,\hat\tau_{\rm int}(W)` (Sokal's self-consistent
+   window, c = :data:`WINDOW_C` = 6: the truncation misses ~exp(−c) of an exponential tail; at most
+   N/4). Until issue 25 the window was Wolff's, the first W with
+   :math:`e^{-W/\tau_W} < \tau_W/\sqrt{WN}`, :math:`\tau_W = S/\ln\frac{2\hat\tau+1}{2\hat\tau-1}`, S = 3
+   (still available: ``S=``); on 64-member DSMC ensembles (README_DSMC "Error bars") it stopped before
+   the slow tails of the gas modes and left the errors of short runs 10–45 % low. With
+   :math:`C(W) = \hat\Gamma(0) + 2\sum_{t\le W}\hat\Gamma(t)` corrected for the subtracted mean (each
+   :math:`\hat\Gamma(t)` is low by :math:`\approx\sigma^2_{\bar z}`),
+   :math:`C' = C\,(1 + (2W+1)/N)`,
 
    .. math::
 
@@ -80,7 +81,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["SeriesError", "Blocking", "ShortRunWarning", "MIN_BLOCKS", "MIN_NEFF", "WINDOW_S", "MIN_EIGENVALUE",
+__all__ = ["SeriesError", "Blocking", "ShortRunWarning", "MIN_BLOCKS", "MIN_NEFF", "WINDOW_C", "WINDOW_S",
+           "MIN_EIGENVALUE",
            "autocovariance", "autocorrelation_error", "blocking_error", "covariance_matrix", "covariance",
            "pseudo_values", "delete_one_replicates", "ensemble_error", "ar1_tau_int",
            "warn_if_too_short", "positive_definite_correlation"]
@@ -90,10 +92,12 @@ MIN_BLOCKS = 32
 #: Fewest effective samples N/(2τ_int) below which an error is flagged as unreliable (the
 #: error of the error is then > 16 %, and slow tails are likely missed).
 MIN_NEFF = 20.0
-#: Wolff's window parameter S (τ_W = S/ln((2τ+1)/(2τ−1))). Wolff's usual 1–2 left 10–20 % of the
-#: variance of the DSMC series outside the window (slow tails: the global temperature and flow
-#: modes); 3 brought the replicate ratios to 1.0–1.1 (README_DSMC "Error bars") at the cost of
-#: noisier errors (δσ/σ ∝ √(W/N)).
+#: Sokal's window constant: W is the first window with W >= c τ_int(W). On the DSMC ensembles of
+#: issue 25 (benchmarks/dsmc_error_bars.py) c = 6 put the replicate ratios at 1.09 on average
+#: (4.7 % rms closer to 1 than Wolff's rule); on AR(1) series it is within 3 % of the exact error.
+WINDOW_C = 6.0
+#: Wolff's window parameter S (τ_W = S/ln((2τ+1)/(2τ−1))) of the rule used until issue 25
+#: (``autocorrelation_error(x, S=WINDOW_S)``).
 WINDOW_S = 3.0
 
 
@@ -158,13 +162,17 @@ def autocovariance(x):
     return ac / (N - np.arange(N)).reshape((N,) + (1,) * (x.ndim - 1))
 
 
-def _window(rho, N, S):
-    """Wolff's automatic window of one normalised autocorrelation function ρ(t), t = 0..;
-    returns (W, found)."""
+def _window(rho, N, S=None, c=WINDOW_C):
+    """Automatic window of one normalised autocorrelation function ρ(t), t = 0..: Sokal's
+    (first W >= c τ(W)) or, with ``S``, Wolff's; returns (W, found). At most N/4."""
     Wmax = max(1, N // 4)
     cum = 0.5 + np.cumsum(rho[1:Wmax + 1])
     for W in range(1, len(cum) + 1):
         tau = cum[W - 1]
+        if S is None:
+            if W >= c * max(tau, 0.5):
+                return W, True
+            continue
         if tau <= 0.5:  # anticorrelated or uncorrelated so far: the window ends here
             return W, True
         tau_w = S / math.log((2 * tau + 1) / (2 * tau - 1))
@@ -173,20 +181,24 @@ def _window(rho, N, S):
     return len(cum), False
 
 
-def autocorrelation_error(x, *, S: float = WINDOW_S, min_neff: float = MIN_NEFF) -> SeriesError:
-    """Γ-method (Wolff 2004) standard error of the mean of the series ``x`` (N, ...) along axis 0,
-    each trailing component with its own automatic window (equations in the module docstring).
+def autocorrelation_error(x, *, c: float = WINDOW_C, S: float = None, min_neff: float = MIN_NEFF) -> SeriesError:
+    """Γ-method (Madras–Sokal, Wolff 2004) standard error of the mean of the series ``x`` (N, ...)
+    along axis 0, each trailing component with its own automatic window (equations in the module
+    docstring).
 
     Args:
         x: the series (N >= 2 samples; e.g. the pseudo-values of an estimate over time blocks).
-        S: window parameter (> 0); larger S = longer windows (less truncation bias, more noise).
+        c: Sokal's window constant (> 0): W is the first window with W >= c τ_int(W).
+        S: instead, Wolff's window parameter (> 0; the rule until issue 25).
         min_neff: below this N_eff the result is flagged ``too_short``.
 
     Returns:
         :class:`SeriesError`. A constant series has error 0, τ_int = 1/2. NaN components give NaN.
     """
-    if not S > 0:
+    if S is not None and not S > 0:
         raise ValueError(f"S must be > 0, got {S}")
+    if not c > 0:
+        raise ValueError(f"c must be > 0, got {c}")
     x = _as_series(x)
     N = x.shape[0]
     shape = x.shape[1:]
@@ -195,30 +207,29 @@ def autocorrelation_error(x, *, S: float = WINDOW_S, min_neff: float = MIN_NEFF)
     out = {k: np.full(flat.shape[1], np.nan) for k in ("error", "tau", "tau_err", "neff", "error_err")}
     window = np.zeros(flat.shape[1], dtype=int)
     short = np.zeros(flat.shape[1], dtype=bool)
-    for c in range(flat.shape[1]):
-        g = G[:, c]
+    for j in range(flat.shape[1]):
+        g = G[:, j]
         if not np.all(np.isfinite(g)):  # a NaN estimate (e.g. no heat flux): NaN error, no flag
             continue
         if g[0] <= 0:  # constant series
-            out["error"][c], out["tau"][c], out["tau_err"][c] = 0.0, 0.5, 0.0
-            out["neff"][c], out["error_err"][c] = float(N), 0.0
-            window[c] = 0
+            out["error"][j], out["tau"][j], out["tau_err"][j] = 0.0, 0.5, 0.0
+            out["neff"][j], out["error_err"][j] = float(N), 0.0
+            window[j] = 0
             continue
-        W, found = _window(g / g[0], N, S)
+        W, found = _window(g / g[0], N, S=S, c=c)
         C = g[0] + 2 * np.sum(g[1:W + 1])
-        # (series of < 4 samples, where 2W + 1 >= N: the first-order factor; flagged too short anyway)
-        Cc = C / (1 - (2 * W + 1) / N) if 2 * W + 1 < N else C * (1 + (2 * W + 1) / N)
+        Cc = C * (1 + (2 * W + 1) / N)
         v = g[0] + C / N
         if Cc < v:  # τ_int < 1/2: an apparent anticorrelation of the blocks (noise of short series)
             Cc = v  # never below the independent-block (jackknife) error
         tau = Cc / (2 * v)
-        out["error"][c] = math.sqrt(Cc / N)
-        out["tau"][c] = tau
-        out["tau_err"][c] = 2 * tau * math.sqrt(max(W + 0.5 - tau, 0.0) / N)
-        out["neff"][c] = N / (2 * tau)
-        out["error_err"][c] = out["error"][c] * math.sqrt(max(W + 0.5 - tau, 0.0) / N)
-        window[c] = W
-        short[c] = (not found) or out["neff"][c] < min_neff or N < MIN_BLOCKS
+        out["error"][j] = math.sqrt(Cc / N)
+        out["tau"][j] = tau
+        out["tau_err"][j] = 2 * tau * math.sqrt(max(W + 0.5 - tau, 0.0) / N)
+        out["neff"][j] = N / (2 * tau)
+        out["error_err"][j] = out["error"][j] * math.sqrt(max(W + 0.5 - tau, 0.0) / N)
+        window[j] = W
+        short[j] = (not found) or out["neff"][j] < min_neff or N < MIN_BLOCKS
     mean = x.mean(axis=0)
     rs = (lambda a: a.reshape(shape)) if shape else (lambda a: a.reshape(()))  # noqa: E731
     return SeriesError(np.asarray(mean), *(rs(out[k]) for k in ("error", "tau", "tau_err", "neff")),
@@ -272,7 +283,7 @@ def blocking_error(x, *, p: float = 0.99) -> Blocking:
                     err.reshape(shape), neff.reshape(shape))
 
 
-def covariance_matrix(x, *, S: float = WINDOW_S):
+def covariance_matrix(x, *, c: float = WINDOW_C, S: float = None):
     r"""Covariance matrix of the means of the p components of ``x`` (N, p), consistent with
     :func:`autocorrelation_error`: diagonal = the squared errors of each component (own window);
     off-diagonal = :math:`r_{ij}\sigma_i\sigma_j` with the correlation coefficient of the
@@ -296,7 +307,7 @@ def covariance_matrix(x, *, S: float = WINDOW_S):
     if x.ndim != 2:
         raise ValueError(f"x must be (N, p), got shape {x.shape}")
     N, p = x.shape
-    se = autocorrelation_error(x, S=S)
+    se = autocorrelation_error(x, c=c, S=S)
     C = _bartlett(x, 2 * int(np.max(se.window, initial=0)))
     with np.errstate(invalid="ignore", divide="ignore"):
         dg = np.sqrt(np.diag(C))
@@ -336,7 +347,7 @@ def positive_definite_correlation(r):
     return r
 
 
-def covariance(x, y, *, S: float = WINDOW_S):
+def covariance(x, y, *, c: float = WINDOW_C, S: float = None):
     r"""Elementwise covariance of the means of two series ``x``, ``y`` (N, ...) (trailing shapes
     broadcast: a scalar estimate against per-species ones), by the rule of :func:`covariance_matrix`
     for each pair: :math:`r\sigma_x\sigma_y`, r Bartlett-weighted over twice the larger of the two
@@ -351,7 +362,7 @@ def covariance(x, y, *, S: float = WINDOW_S):
     shape = np.broadcast_shapes(x.shape, y.shape)
     x, y = np.broadcast_to(x, shape).reshape(shape[0], -1), np.broadcast_to(y, shape).reshape(shape[0], -1)
     N = shape[0]
-    sx, sy = autocorrelation_error(x, S=S), autocorrelation_error(y, S=S)
+    sx, sy = autocorrelation_error(x, c=c, S=S), autocorrelation_error(y, c=c, S=S)
     dx, dy = x - x.mean(0), y - y.mean(0)
     M = np.minimum(2 * np.maximum(sx.window, sy.window), N - 1)
 

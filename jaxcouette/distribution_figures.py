@@ -1,0 +1,420 @@
+r"""Velocity distributions: DSMC histograms against the exact distribution of the bulk solution
+(``jaxcouette distributions``; issues 20, 25).
+
+Three comparisons, each a DSMC run with velocity histograms (:mod:`jaxcouette.dsmc.histograms`,
+the run-averaged reduction) beside :func:`jaxcouette.velocity_marginal` /
+:func:`jaxcouette.velocity_distribution` at the run's measured a (docs/distribution.md):
+
+* **kinetic model** (the BGK-type model's DSMC, what the theory solves): gas and tracers μ = 2, 0.5
+  at a γ > 0 state (default run B2: α = α12 = 0.5, U_w = 20, L = 8, docs/theory.md §9.5) — c_x and c_y
+  marginals on a log scale to |c| = 5 with pull panels, χ²/dof over |c| <= 4 with the histograms'
+  own errors; the joint (c_x, c_y) density as contours (the tilt of the shear);
+* **hard spheres** at the same wall speed and channel, against the *kinetic model's* exact
+  distribution at the hard-sphere run's measured a (gk reduction): what the model gets wrong about
+  the distribution — χ²/dof, DSMC/theory at |c| = 2, 3, 4 and the flatness ⟨c⁴⟩/⟨c²⟩² of each marginal
+  (:func:`distribution_numbers`);
+* **γ < 0** (a < a_th): the gas in channels of increasing width (default L_sim = 10, 20, 30 at
+  a ≈ 0.64–0.71) against the theory with its algebraic tail A_i/|c|³
+  (:func:`jaxcouette.distribution.negative_gamma_tails`), which a finite channel cuts off.
+
+Float64 must be enabled by the caller (the CLI does it). Figures are written with an Agg canvas
+(:func:`jaxcouette.figures.new_figure`), nothing global.
+"""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import time
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+ALPHA = 0.5
+MASS_RATIOS = (2.0, 0.5)
+#: the kinetic-model and hard-sphere runs: docs/theory.md §9.5 run B2 (U_w, L_sim)
+STATE = (20.0, 8.0)
+#: γ < 0 channels (U_w, L_sim) at a ≈ 0.64, 0.69, 0.71 (README_DSMC "Convergence study")
+NEGATIVE_RUNS = ((7.0, 10.0), (13.0, 20.0), (18.0, 30.0))
+#: the histograms of every run: 60 bins on [-6, 6], 2-D 40² on [-4, 4]², central 20 % of the cells
+HISTOGRAMS = dict(bins=60, range=6.0, bins_2d=40, range_2d=4.0, window=0.2)
+#: χ² range of the comparisons (|c| <= CMAX) and the plotted range
+CMAX, PLOT_CMAX = 4.0, 5.0
+SPECIES_LABEL = {"gas": "gas", "impurity0": r"tracer $\mu=2$", "impurity1": r"tracer $\mu=0.5$"}
+
+
+def _log(progress, msg):
+    if progress:
+        print(msg, flush=True)
+
+
+# ------------------------------------------------------------------------------------ theory
+def theory_bin_average(edges, *, component, a, alpha=ALPHA, model="gk", mass_ratio=None, nodes=8):
+    """Bin averages of :func:`jaxcouette.velocity_marginal` over the bins ``edges`` (Gauss–Legendre,
+    ``nodes`` per bin): what a histogram of exact samples estimates."""
+    import jaxcouette as jc
+
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    lo, hi = edges[:-1], edges[1:]
+    c = 0.5 * (hi + lo)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]
+    phi = np.asarray(jc.velocity_marginal(c, component=component, a=a, alpha=alpha, model=model,
+                                          mass_ratio=mass_ratio))
+    return 0.5 * np.sum(phi * w, axis=1)
+
+
+def theory_joint_bin_average(edges_x, edges_y, *, a, alpha=ALPHA, model="gk", mass_ratio=None, nodes=3):
+    """Bin averages of the joint density :func:`jaxcouette.velocity_distribution` (nodes² per bin)."""
+    import jaxcouette as jc
+
+    x, w = np.polynomial.legendre.leggauss(nodes)
+
+    def pts(e):
+        lo, hi = e[:-1], e[1:]
+        return (0.5 * (hi + lo)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]).ravel()
+
+    cx, cy = pts(edges_x), pts(edges_y)
+    grid = np.stack(np.meshgrid(cx, cy, indexing="ij"), -1)
+    phi = np.asarray(jc.velocity_distribution(grid, a=a, alpha=alpha, model=model, mass_ratio=mass_ratio))
+    nx, ny = len(edges_x) - 1, len(edges_y) - 1
+    phi = phi.reshape(nx, nodes, ny, nodes)
+    return 0.25 * np.einsum("injm,n,m->ij", phi, w, w)
+
+
+class HistogramComparison(NamedTuple):
+    """One DSMC histogram against the theory's bin averages: ``edges``, ``density``, ``err`` (the
+    histogram's own correlation-aware error), ``theory``, ``pulls`` = (density − theory)/err,
+    ``chi2`` and ``dof`` over the bins with |c| <= ``cmax`` and err > 0."""
+
+    edges: np.ndarray
+    density: np.ndarray
+    err: np.ndarray
+    theory: np.ndarray
+    pulls: np.ndarray
+    chi2: float
+    dof: int
+    cmax: float
+
+    @property
+    def chi2_dof(self) -> float:
+        return self.chi2 / max(self.dof, 1)
+
+    def ratio_at(self, c):
+        """DSMC/theory in the bins holding ±c, averaged over both signs."""
+        j = np.searchsorted(self.edges, [-c, c], side="right") - 1
+        return float(np.mean(self.density[j] / self.theory[j]))
+
+
+def _species_mass_ratio(m, species):
+    if species == "gas":
+        return None
+    j = m.scene.species.index(species) - 1
+    return float(np.asarray(m.params.mass_ratio).reshape(-1)[j])
+
+
+def compare_histogram(m, species, component, *, a=None, model=None, cmax=CMAX) -> HistogramComparison:
+    """The histogram ``component`` ("x", "y" or "z") of ``species`` of a single-run measurement
+    against the theory of the kinetic model (``model``: default the scene's preset) at ``a``
+    (default the measured a), with the run's α and the species' μ."""
+    e, d, err = (np.asarray(x, float) for x in m.velocity_histograms[species][component])
+    a = float(m.a) if a is None else float(a)
+    model = m.scene.model if model is None else model
+    ref = theory_bin_average(e, component=component, a=a, alpha=float(m.params.alpha), model=model,
+                             mass_ratio=_species_mass_ratio(m, species))
+    centre = 0.5 * (e[1:] + e[:-1])
+    keep = (np.abs(centre) <= cmax) & (err > 0)
+    pulls = np.where(err > 0, (d - ref) / np.where(err > 0, err, 1.0), np.nan)
+    return HistogramComparison(e, d, err, ref, pulls, float(np.sum(pulls[keep] ** 2)), int(keep.sum()), cmax)
+
+
+def _flatness(edges, dens):
+    """⟨c⁴⟩/⟨c²⟩² of a (bin-averaged) density over its range (midpoint rule per bin)."""
+    c = 0.5 * (edges[1:] + edges[:-1])
+    w = dens * np.diff(edges)
+    w = w / np.sum(w)
+    m2, m4 = np.sum(w * c ** 2), np.sum(w * c ** 4)
+    return float(m4 / m2 ** 2)
+
+
+def distribution_numbers(m, *, species=None, components=("x", "y"), a=None, model=None, cmax=CMAX) -> dict:
+    """The comparison in numbers, per species and component: χ²/dof (|c| <= cmax), DSMC/theory at
+    |c| = 2, 3, 4, and the flatness ⟨c⁴⟩/⟨c²⟩² of the DSMC histogram and of the theory (3 for a
+    Gaussian) over the histogram range. Returns ``{"<species>.c_<k>": {...}}``."""
+    out = {}
+    for sp in species or list(m.velocity_histograms):
+        for k in components:
+            h = compare_histogram(m, sp, k, a=a, model=model, cmax=cmax)
+            out[f"{sp}.c_{k}"] = dict(chi2=h.chi2, dof=h.dof, chi2_dof=h.chi2_dof,
+                                      ratio_2=h.ratio_at(2.0), ratio_3=h.ratio_at(3.0), ratio_4=h.ratio_at(4.0),
+                                      flatness_dsmc=_flatness(h.edges, h.density),
+                                      flatness_theory=_flatness(h.edges, h.theory))
+    return out
+
+
+# --------------------------------------------------------------------------------------- DSMC
+def run_histograms(*, collisions="bgk", alpha=ALPHA, wall_speed=STATE[0], length=STATE[1], particles=20_000,
+                   steps=10_000, key=0, mass_ratios=MASS_RATIOS, cells=50, model="gk", histograms=None,
+                   progress=True):
+    """One Couette run (or an ensemble, with sequences of ``wall_speed``/``length``) with velocity
+    histograms: :func:`jaxcouette.dsmc.run_couette` with ``velocity_histograms`` (default
+    :data:`HISTOGRAMS`); the short-run warning is kept (returned with the measurement)."""
+    from jaxcouette import dsmc
+
+    extra = {} if not mass_ratios else dict(mass_ratio=tuple(mass_ratios))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", dsmc.ShortRunWarning)
+        m = dsmc.run_couette(alpha=alpha, wall_speed=wall_speed, length=length, particles=particles, steps=steps,
+                             key=key, cells=cells, model=model, collisions=collisions,
+                             velocity_histograms=dict(HISTOGRAMS if histograms is None else histograms),
+                             progress=progress, **extra)
+    notes = [str(w.message) for w in caught if issubclass(w.category, dsmc.ShortRunWarning)]
+    for n in notes:
+        _log(progress, f"[distributions]   ShortRunWarning: {n[:300]}")
+    return m, notes
+
+
+# ------------------------------------------------------------------------------------ figures
+def _new_figure(size):
+    from .figures import new_figure
+
+    return new_figure(size)
+
+
+def _state_label(m, what):
+    a = float(m.a)
+    return (rf"{what}: $\alpha=\alpha_{{12}}={float(m.params.alpha):g}$, $U_w={float(m.params.wall_speed):g}$, "
+            rf"$L={float(m.params.length):g}$ ($\lambda/\sqrt{{2}}$), $a={a:.3f}\pm{float(m.a_err):.3f}$, "
+            rf"$\gamma={float(m.gamma):.4f}$")
+
+
+def _marginal_panel(ax, axp, h: HistogramComparison, smooth_c, smooth_phi, title, *, show_gauss=True,
+                    dsmc_label="DSMC", show_chi2=True):
+    centre = 0.5 * (h.edges[1:] + h.edges[:-1])
+    inr = np.abs(centre) <= PLOT_CMAX
+    ok = inr & (h.density > 0)
+    ax.errorbar(centre[ok], h.density[ok], yerr=h.err[ok], fmt="o", ms=3, color="tab:red", lw=0.8,
+                capsize=1.5, label=dsmc_label, zorder=3)
+    ax.plot(smooth_c, smooth_phi, "-", color="k", lw=1.3, label="theory (exact)")
+    if show_gauss:
+        ax.plot(smooth_c, np.exp(-smooth_c ** 2 / 2) / math.sqrt(2 * math.pi), ":", color="gray", lw=1,
+                label="unit Gaussian")
+    ax.set_yscale("log")
+    ax.set_xlim(-PLOT_CMAX, PLOT_CMAX)
+    ax.set_ylim(max(1e-7, 0.3 * np.min(h.density[ok])) if ok.any() else 1e-7, 1.0)
+    ax.set_title(title, fontsize=10)
+    if show_chi2:
+        ax.text(0.03, 0.95, rf"$\chi^2/{{\rm dof}} = {h.chi2:.1f}/{h.dof}$" + "\n" + rf"$|c|\leq{h.cmax:g}$",
+                transform=ax.transAxes, va="top", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    p = np.where(inr & np.isfinite(h.pulls), h.pulls, np.nan)
+    axp.axhspan(-2, 2, color="0.9")
+    axp.bar(centre, p, width=np.diff(h.edges), color=np.where(np.abs(centre) <= h.cmax, "tab:red", "0.6"))
+    axp.axhline(0, color="k", lw=0.8)
+    axp.set_xlim(-PLOT_CMAX, PLOT_CMAX)
+    lim = max(4.0, float(np.nanmax(np.abs(p))) * 1.1 if np.any(np.isfinite(p)) else 4.0)
+    axp.set_ylim(-lim, lim)
+    axp.set_ylabel("pull", fontsize=8)
+    axp.grid(alpha=0.3)
+
+
+def _smooth(m, species, component, a, model, n=201):
+    import jaxcouette as jc
+
+    c = np.linspace(-PLOT_CMAX, PLOT_CMAX, n)
+    phi = np.asarray(jc.velocity_marginal(c, component=component, a=a, alpha=float(m.params.alpha), model=model,
+                                          mass_ratio=_species_mass_ratio(m, species)))
+    return c, phi
+
+
+def plot_marginals(m, path, *, title, a=None, model=None, dsmc_label="DSMC"):
+    """c_x and c_y marginals (rows; log scale to |c| = 5, pull panels below) of every species
+    (columns) of a single-run measurement against the theory at ``a`` (default: measured)."""
+    a = float(m.a) if a is None else float(a)
+    model = m.scene.model if model is None else model
+    species = list(m.velocity_histograms)
+    fig = _new_figure((4.3 * len(species), 8.8))
+    gs = fig.add_gridspec(5, len(species), height_ratios=[3, 1, 0.55, 3, 1], hspace=0.08, wspace=0.25)
+    for j, sp in enumerate(species):
+        for r, k in enumerate(("x", "y")):
+            ax, axp = fig.add_subplot(gs[3 * r, j]), fig.add_subplot(gs[3 * r + 1, j])
+            h = compare_histogram(m, sp, k, a=a, model=model)
+            c, phi = _smooth(m, sp, k, a, model)
+            _marginal_panel(ax, axp, h, c, phi, f"{SPECIES_LABEL.get(sp, sp)}: $c_{k}$", dsmc_label=dsmc_label)
+            if j == 0:
+                ax.set_ylabel(rf"$\varphi_{k}(c_{k})$")
+            axp.set_xlabel(rf"$c_{k} = V_{k}/(T/m)^{{1/2}}$", fontsize=9)
+            if j == 0 and r == 0:
+                ax.legend(loc="lower center", fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.92, bottom=0.07)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_joint(m, path, *, title, a=None, model=None):
+    """The joint (c_x, c_y) density of every species: DSMC histogram (filled contours) and theory
+    (black lines) at the same levels; the tilt along c_x c_y < 0 is the shear stress."""
+    a = float(m.a) if a is None else float(a)
+    model = m.scene.model if model is None else model
+    species = list(m.velocity_histograms)
+    fig = _new_figure((4.4 * len(species), 5.0))
+    axs = fig.subplots(1, len(species), squeeze=False)[0]
+    levels = np.exp(np.linspace(math.log(1e-4), math.log(0.15), 9))
+    for ax, sp in zip(axs, species):
+        ex, ey, d2, e2 = m.velocity_histograms[sp]["xy"]
+        ex, ey, d2 = (np.asarray(x, float) for x in (ex, ey, d2))
+        th = theory_joint_bin_average(ex, ey, a=a, alpha=float(m.params.alpha), model=model,
+                                      mass_ratio=_species_mass_ratio(m, sp))
+        cx, cy = 0.5 * (ex[1:] + ex[:-1]), 0.5 * (ey[1:] + ey[:-1])
+        cf = ax.contourf(cx, cy, np.log10(np.maximum(d2.T, 1e-6)), levels=np.log10(levels), cmap="Reds",
+                         extend="both")
+        cs = ax.contour(cx, cy, np.log10(th.T), levels=np.log10(levels), colors="k", linewidths=0.9,
+                        linestyles="solid")
+        ax.clabel(cs, fmt=lambda v: f"{10 ** v:.0e}", fontsize=6)
+        ax.set_aspect("equal")
+        ax.set_xlabel(r"$c_x$")
+        ax.set_ylabel(r"$c_y$")
+        ax.set_title(f"{SPECIES_LABEL.get(sp, sp)}: $\\varphi_{{xy}}(c_x, c_y)$", fontsize=10)
+    fig.suptitle(title + "\nfilled: DSMC histogram; black: theory (same levels, "
+                 r"$10^{-4}$…$0.15$ logarithmic)", fontsize=9)
+    fig.subplots_adjust(left=0.06, right=0.9, top=0.84, bottom=0.1, wspace=0.25)
+    cb = fig.colorbar(cf, cax=fig.add_axes((0.92, 0.15, 0.012, 0.65)))
+    cb.set_label(r"$\log_{10}\varphi_{xy}$")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_negative_gamma(runs, path, *, component="x"):
+    """γ < 0: the gas marginal ``component`` of channels of increasing width (one row each) against
+    the theory at each channel's a and its algebraic tail A/|c|³ (dashed); pulls below."""
+    from .distribution import negative_gamma_tails
+    from .gas import solve_gas
+
+    fig = _new_figure((11, 3.6 * len(runs)))
+    gs = fig.add_gridspec(3 * len(runs) - 1, 2, height_ratios=([3, 1, 0.55] * len(runs))[:-1], hspace=0.08,
+                          wspace=0.22)
+    for i, (label, m) in enumerate(runs):
+        a, al, model = float(m.a), float(m.params.alpha), m.scene.model
+        g = solve_gas(a, alpha=al, model=model, errors="nan")
+        tails = negative_gamma_tails(a=a, alpha=al, model=model)
+        amp = float(getattr(tails, "A" + component))
+        h = compare_histogram(m, "gas", component, a=a)
+        c, phi = _smooth(m, "gas", component, a, model)
+        for j, side in enumerate(("lin", "tail")):
+            ax, axp = fig.add_subplot(gs[3 * i, j]), fig.add_subplot(gs[3 * i + 1, j])
+            mant, ex = f"{amp:.2e}".split("e")
+            _marginal_panel(ax, axp, h, c, phi, f"{label}: $a={a:.3f}$, $\\gamma={float(g.gamma):.4f}$, "
+                            f"$A_{component}={mant}\\times10^{{{int(ex)}}}$", show_chi2=side == "lin")
+            cc = np.linspace(2.5, PLOT_CMAX, 50)
+            ax.plot(cc, amp / cc ** 3, "--", color="tab:blue", lw=1.2, label=r"$A/|c|^3$")
+            ax.plot(-cc, amp / cc ** 3, "--", color="tab:blue", lw=1.2)
+            if side == "tail":
+                ax.set_xlim(2.0, PLOT_CMAX)
+                axp.set_xlim(2.0, PLOT_CMAX)
+                ax.set_ylim(1e-7, 1e-1)
+            if i == 0 and j == 0:
+                ax.legend(loc="lower center", fontsize=7)
+            if i == len(runs) - 1:
+                axp.set_xlabel(rf"$c_{component}$", fontsize=9)
+    fig.suptitle(r"$\gamma<0$ ($a<a_{\rm th}$): gas $c_" + component + r"$ marginal in channels of increasing "
+                 r"width against the theory and its $c^{-3}$ tail (left: $|c|\leq5$, right: the tail)", fontsize=10)
+    H = 3.6 * len(runs)
+    fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.75 / H, bottom=0.45 / H)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+# ------------------------------------------------------------------------------------ pipeline
+def _rows(tag, m, a=None, model=None, components=("x", "y")):
+    rows = []
+    for sp in m.velocity_histograms:
+        for k in components:
+            h = compare_histogram(m, sp, k, a=a, model=model)
+            for j in range(len(h.density)):
+                rows.append(dict(run=tag, species=sp, component=k, c_lo=h.edges[j], c_hi=h.edges[j + 1],
+                                 density=h.density[j], err=h.err[j], theory=h.theory[j], pull=h.pulls[j]))
+    return rows
+
+
+def _summary(m, notes, **kw):
+    return dict(a=float(m.a), a_err=float(m.a_err), gamma=float(m.gamma), gamma_err=float(m.gamma_err),
+                chi=np.asarray(m.chi, float).tolist(), short_run_warnings=notes,
+                numbers=distribution_numbers(m, **kw))
+
+
+def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, hard_spheres=True,
+                       hs_particles=10_000, hs_steps=None, negative_gamma=True, neg_particles=20_000,
+                       neg_steps=30_000, neg_runs=NEGATIVE_RUNS, progress=True):
+    """The whole ``jaxcouette distributions`` pipeline: the kinetic-model run (figures
+    ``distributions_marginals.png``, ``distributions_joint.png``), the hard-sphere run against the
+    model's theory (``distributions_hard_spheres.png``), the γ < 0 channels
+    (``distributions_negative_gamma.png``); every bin in ``distributions.csv``, settings, versions
+    and the numbers of :func:`distribution_numbers` in ``distributions.json``. Returns the paths."""
+    import csv
+
+    from .metadata import run_metadata
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    written, rows, summary, seconds = [], [], {}, {}
+    U, L = STATE
+    _log(progress, f"[distributions] kinetic-model DSMC: alpha = {ALPHA}, U_w = {U:g}, L = {L:g}, gas + tracers "
+                   f"mu = {', '.join(f'{x:g}' for x in MASS_RATIOS)}, {particles} particles/species, {cells} cells, "
+                   f"{steps} steps ...")
+    t = time.perf_counter()
+    m, notes = run_histograms(particles=particles, steps=steps, key=key, cells=cells, progress=progress)
+    seconds["kinetic_model"] = time.perf_counter() - t
+    _log(progress, f"[distributions]   a = {float(m.a):.4f} ± {float(m.a_err):.4f} ({seconds['kinetic_model']:.0f} s)")
+    label = _state_label(m, "kinetic-model DSMC")
+    written.append(plot_marginals(m, out / "distributions_marginals.png", title=label + "; theory at the measured a"))
+    written.append(plot_joint(m, out / "distributions_joint.png", title=label))
+    rows += _rows("kinetic_model", m)
+    summary["kinetic_model"] = _summary(m, notes)
+    if hard_spheres:
+        _log(progress, f"[distributions] hard-sphere DSMC, same walls and channel, {hs_particles} particles/species ...")
+        t = time.perf_counter()
+        mh, nh = run_histograms(collisions="hard_spheres", particles=hs_particles, steps=hs_steps or steps,
+                                key=key, cells=cells, progress=progress)
+        seconds["hard_spheres"] = time.perf_counter() - t
+        _log(progress, f"[distributions]   a = {float(mh.a):.4f} (gk reduction) ({seconds['hard_spheres']:.0f} s)")
+        written.append(plot_marginals(mh, out / "distributions_hard_spheres.png", dsmc_label="hard-sphere DSMC",
+                                      title=_state_label(mh, "inelastic hard spheres (DSMC)")
+                                      + "; kinetic-model theory at the same a"))
+        rows += _rows("hard_spheres", mh)
+        summary["hard_spheres"] = _summary(mh, nh)
+    if negative_gamma:
+        runs = []
+        for (u, Ls) in neg_runs:
+            ncell = int(round(cells * Ls / 10.0))
+            _log(progress, f"[distributions] gamma < 0 channel: U_w = {u:g}, L = {Ls:g}, {ncell} cells, "
+                           f"{neg_particles} gas particles, {neg_steps} steps ...")
+            t = time.perf_counter()
+            mg, ng = run_histograms(wall_speed=u, length=Ls, particles=neg_particles, steps=neg_steps, key=key,
+                                    cells=ncell, mass_ratios=(), progress=progress)
+            seconds[f"negative_gamma_L{Ls:g}"] = time.perf_counter() - t
+            _log(progress, f"[distributions]   a = {float(mg.a):.4f}, gamma = {float(mg.gamma):.4f}")
+            tag = f"L = {Ls:g}"
+            runs.append((tag, mg))
+            rows += _rows(f"negative_gamma_L{Ls:g}", mg)
+            summary[f"negative_gamma_L{Ls:g}"] = _summary(mg, ng)
+        written.append(plot_negative_gamma(runs, out / "distributions_negative_gamma.png"))
+    with open(out / "distributions.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    written.append(out / "distributions.csv")
+    meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, mass_ratios=list(MASS_RATIOS), state=list(STATE), cells=cells,
+                        particles=particles, steps=steps, key=key, hard_spheres=hard_spheres, hs_particles=hs_particles,
+                        hs_steps=hs_steps or steps, negative_gamma=negative_gamma,
+                        negative_runs=[list(r) for r in neg_runs], neg_particles=neg_particles, neg_steps=neg_steps,
+                        histograms=HISTOGRAMS, cmax=CMAX)
+    meta.update(results=summary, seconds=seconds, seconds_total=time.perf_counter() - t0,
+                files=[p.name for p in written])
+    from .metadata import jsonable
+
+    (out / "distributions.json").write_text(json.dumps(jsonable(meta), indent=1))
+    written.append(out / "distributions.json")
+    _log(progress, f"[distributions] wrote {len(written)} files to {out} in {meta['seconds_total']:.0f} s")
+    return written
