@@ -69,6 +69,11 @@ SETTINGS = {
     "hs_tracer_20": dict(collisions="hard_spheres", wall_speed=14.0, length=8.0, particles=1000, cells=50,
                          mass_ratio=2.0, steps=10_000,
                          windows=(("short", 1500, 4000, 1), ("long", 4000, 10_000, 2))),
+    # the slow test's state (tests/test_dsmc_errors.py): a narrow channel (2.8 mean free paths), whose
+    # slow modes decorrelate in ~50 steps, so that 5000 steps are a long run
+    "bgk_tracer_20_L4": dict(collisions="bgk", wall_speed=7.0, length=4.0, particles=500, cells=25,
+                             mass_ratio=2.0, steps=6500,
+                             windows=(("short", 1500, 2500, 1), ("long", 1500, 6500, 1))),
 }
 
 
@@ -106,6 +111,8 @@ def window_result(res, start, end, merge):
 
 def first(x):
     x = np.asarray(x, dtype=float)
+    if x.ndim == 2 and x.shape[1] == 0:  # no tracer: NaN
+        return np.full(x.shape[0], np.nan)
     return x[:, 0] if x.ndim == 2 else x
 
 
@@ -114,8 +121,10 @@ def old_jackknife(m):
     out = {}
     for k in FIELDS:
         rep = np.asarray(m.replicates[k], dtype=float)
+        if rep.ndim == 3 and rep.shape[2] == 0:  # no tracer
+            continue
         rep = rep[..., 0] if rep.ndim == 3 else rep  # (E, B): the first impurity species
-        if rep.shape[-1] == 0 or not np.all(np.isfinite(rep)):
+        if not np.all(np.isfinite(rep)):
             continue
         B = rep.shape[1]
         out[k] = np.sqrt((B - 1) / B * np.sum((rep - rep.mean(1, keepdims=True)) ** 2, axis=1))
@@ -164,11 +173,13 @@ def analyse(res, windows, setting=""):
         h2, _ = quiet_measure(window_result(res, mid, end, merge))
         Em = len(first(m.a))
         fields = [k for k in FIELDS if np.all(np.isfinite(first(getattr(m, k))))]
-        shorts = {}
+        shorts, wolff = {}, {}
         for k in fields:
             z = E.pseudo_values(np.asarray(getattr(m, k), float), m.replicates[k], axis=1)
             z = z[..., 0] if z.ndim == 3 else z
             shorts[k] = np.array([E.autocorrelation_error(z[i]).too_short for i in range(Em)])
+            # the rule until issue 25: Wolff's window, S = 3
+            wolff[k] = np.array([E.autocorrelation_error(z[i], S=E.WINDOW_S).error for i in range(Em)])
         run_warned = np.any(np.stack(list(shorts.values())), axis=0)
         for k in fields:
             v, e = first(getattr(m, k)), first(getattr(m, k + "_err"))
@@ -180,6 +191,7 @@ def analyse(res, windows, setting=""):
                 block_steps=sub.samples_per_block * res.scene.sample_every, field=k, members=Em,
                 mean=float(np.mean(v)), scatter=scatter, rms_err=rms_new, ratio=scatter / rms_new,
                 ratio_unc=scatter / rms_new / np.sqrt(2 * (Em - 1)), rms_err_old=rms_old, ratio_old=scatter / rms_old,
+                ratio_wolff=scatter / float(np.sqrt(np.mean(wolff[k] ** 2))),
                 neff=float(np.mean(first(getattr(m, k + "_neff")))), too_short=float(np.mean(shorts[k])),
                 run_warned=float(np.mean(run_warned)), ens_err=float(first(getattr(m, k + "_ens_err"))[0]),
                 half_drift=float(np.mean(d)), half_drift_sigma=float(np.mean(d) / (np.std(d, ddof=1) / np.sqrt(Em)))))
@@ -286,13 +298,13 @@ def main():
     with open(stem + ".json", "w") as f:
         json.dump(jsonable(dict(meta, rows=rows, covariances=covs)), f, indent=1)
     print(f"{machine_line()}; analysis {t_an:.0f} s")
-    print("| setting | window | blocks | field | scatter / rms error | old 10-block jackknife | N_eff | field flagged | "
-          "run warns | half drift (σ) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| setting | window | blocks | field | scatter / rms error | Wolff S = 3 (before) | old 10-block jackknife | "
+          "N_eff | field flagged | run warns | half drift (σ) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['setting']} | {r['window']} | {r['blocks']}×{r['block_steps']} | {r['field']} | {r['ratio']:.2f} ± "
-              f"{r['ratio_unc']:.2f} | {r['ratio_old']:.2f} | {r['neff']:.0f} | {100 * r['too_short']:.0f} % | "
-              f"{100 * r['run_warned']:.0f} % | {r['half_drift_sigma']:+.1f} |")
+              f"{r['ratio_unc']:.2f} | {r['ratio_wolff']:.2f} | {r['ratio_old']:.2f} | {r['neff']:.0f} | "
+              f"{100 * r['too_short']:.0f} % | {100 * r['run_warned']:.0f} % | {r['half_drift_sigma']:+.1f} |")
     print("\n| setting | window | pair | correlation: reported (mean) | members (± unc.) |")
     print("|---|---|---|---|---|")
     for c in covs:

@@ -15,6 +15,7 @@ profile-likelihood intervals; the simulated truth is α = α12 = 0.5, μ = 2.
 
     python examples/fit_restitution.py                 # 6 wall speeds, 1e4 particles, 5000 steps
     python examples/fit_restitution.py --particles 40000 --steps 20000 --speeds 8 12 16 20 24
+    python examples/fit_restitution.py --out out/fit --figure docs/fit_dsmc_residuals.png   # the README's figure
 
 DSMC results are cached in OUT/dsmc_cache.json (keyed by the run settings), so reruns only fit.
 Writes OUT/fit_restitution.json, OUT/fit_gamma_chi_residuals.png, OUT/fit_z_residuals.png.
@@ -78,6 +79,8 @@ def main():
     p.add_argument("--mass-ratio", type=float, default=2.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="fit_restitution_out")
+    p.add_argument("--figure", default=None, metavar="PNG",
+                   help="also write the gamma + chi residual plot here (the README's docs/fit_dsmc_residuals.png)")
     args = p.parse_args()
     os.makedirs(args.out, exist_ok=True)
 
@@ -109,6 +112,11 @@ def main():
     p1 = plot_fit(both, data, os.path.join(args.out, "fit_gamma_chi_residuals.png"),
                   title=f"DSMC (kinetic model, gk, α = α12 = {args.alpha}, μ = {args.mass_ratio:g})")
     p2 = plot_fit(zfit, gas, os.path.join(args.out, "fit_z_residuals.png"), title="DSMC gas data, z = ζ/ν fitted")
+    if args.figure:
+        import shutil
+
+        shutil.copyfile(p1, args.figure)
+        print(f"wrote {args.figure}")
     out.update(run_metadata(**vars(args)), dsmc_seconds=t_dsmc, fit_seconds=t_fit)
     json.dump(jsonable(out), open(os.path.join(args.out, "fit_restitution.json"), "w"), indent=1)
     print(f"wrote {args.out}/fit_restitution.json, {p1}, {p2}")

@@ -259,17 +259,17 @@ def test_compare_with_theory_error_is_the_same_analysis():
 # ------------------------------------------------------------------------------ slow: coverage
 @pytest.mark.slow
 def test_replicate_coverage_of_the_reported_errors():
-    """32 independent members of one state (Couette, gk, α = α12 = 0.5, μ = 2, U_w = 14, L = 8;
-    1000 particles per species, 50 cells, 6000 transient steps — past the slow heating transient —
-    then 4000 sampled steps in 80 blocks): the scatter of the members over the rms reported error
-    of a, γ, χ, η*, N1 lies in [0.7, 1.6] and their mean below 1.35 (the ratio of 32 members is
-    itself uncertain by 13 %, and the estimator leans low by ~10 % on average, most for a:
-    benchmarks/dsmc_error_bars.py, README_DSMC "Error bars"; a is at 1.49 here), and the ensemble
-    error is the scatter."""
-    E_m = 32
-    scene, params = dsmc.couette(alpha=0.5, wall_speed=[14.0] * E_m, length=8.0, particles=1000,
-                                 mass_ratio=2.0, cells=50, dt=0.01)
-    r = dsmc.simulate(scene, params, key=23, steps=10_000, transient=6000, blocks=80)
+    """64 independent members of one state (Couette, gk, α = α12 = 0.5, μ = 2, U_w = 7, L = 4 — a
+    narrow channel, whose slow modes decorrelate in ~50 steps; 500 particles per species, 25 cells,
+    i.e. 20 per cell; 1500 transient steps, then 5000 sampled steps in 200 blocks): the scatter of
+    the members over the rms reported error of a, γ, χ, η*, N1 lies in [0.8, 1.25] (issue 25's
+    goal; the ratio of 64 members is itself uncertain by ±9 %), and the ensemble error is the
+    scatter. The first 1000 sampled steps of the same runs are too short for their own error
+    (README_DSMC "Error bars"): measure() says so, with τ_int, for the ensemble."""
+    E_m = 64
+    scene, params = dsmc.couette(alpha=0.5, wall_speed=[7.0] * E_m, length=4.0, particles=500,
+                                 mass_ratio=2.0, cells=25, dt=0.01)
+    r = dsmc.simulate(scene, params, key=23, steps=6500, transient=1500, blocks=200)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", E.ShortRunWarning)
         m = dsmc.measure(r)
@@ -280,8 +280,11 @@ def test_replicate_coverage_of_the_reported_errors():
         ratios[k] = np.std(v, ddof=1) / np.sqrt(np.mean(e ** 2))
         np.testing.assert_allclose(np.asarray(getattr(m, k + "_ens_err")).reshape(E_m, -1)[:, 0],
                                    np.std(v, ddof=1))
-    assert all(0.7 < r < 1.6 for r in ratios.values()), ratios
-    assert np.mean(list(ratios.values())) < 1.35, ratios
+    print("scatter / rms error:", {k: round(float(x), 3) for k, x in ratios.items()})
+    assert all(0.8 <= x <= 1.25 for x in ratios.values()), ratios
+    short = dataclasses.replace(r, sums={k: v[:, :40] for k, v in r.sums.items()}, steps=2500)
+    with pytest.warns(E.ShortRunWarning, match=r"τ_int [0-9.]+ blocks = [0-9]+ steps"):
+        dsmc.measure(short)
 
 
 def test_covariance_matrix_is_positive_definite():

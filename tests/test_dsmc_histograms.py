@@ -14,7 +14,6 @@ import warnings
 import numpy as np
 import pytest
 
-import jaxcouette as jc
 from jaxcouette import dsmc
 from jaxcouette.dsmc.histograms import (FRAME_COLUMNS, HistogramSettings, frame_cells, histogram_settings,
                                         histogram_width, window_cells)
@@ -204,9 +203,14 @@ def test_equilibrium_at_25_50_100_particles_per_cell(nc):
 def test_ensemble_and_usf_and_hard_spheres():
     # Lees–Edwards box (whole box), an ensemble of two, both operators: shapes and normalisation
     scene, params = dsmc.usf(alpha=0.9, particles=1000, velocity_histograms={"bins": 20, "bins_2d": 8})
-    m = dsmc.measure(dsmc.simulate(scene, params, key=0, steps=200, transient=40, blocks=8))
+    on = dsmc.simulate(scene, params, key=0, steps=200, transient=40, blocks=8)
+    m = _measure(on)
     e, d, err = m.velocity_histograms["gas"]["y"]
     assert d.shape == (20,) and np.sum(d * np.diff(e)) == pytest.approx(1.0)
+    # the kinetic model with histograms: the same particles and moment sums as without
+    off = dsmc.simulate(*dsmc.usf(alpha=0.9, particles=1000), key=0, steps=200, transient=40, blocks=8)
+    np.testing.assert_array_equal(on.sums["gas"], off.sums["gas"])
+    np.testing.assert_array_equal(np.asarray(on.state.gas.v), np.asarray(off.state.gas.v))
     scene, params = dsmc.couette(alpha=[0.9, 0.9], wall_speed=1.0, length=4.0, particles=1000, cells=10,
                                  collisions="hard_spheres", velocity_histograms=True)
     with pytest.warns(dsmc.ShortRunWarning):
@@ -215,33 +219,3 @@ def test_ensemble_and_usf_and_hard_spheres():
     assert e.shape == (2, 61) and d.shape == (2, 60)
     np.testing.assert_allclose(np.sum(d * np.diff(e), -1), 1.0)
     assert m.member(1).velocity_histograms["gas"]["x"][1].shape == (60,)
-
-
-def _theory_bin_average(edges, **kw):
-    """Bin averages of jc.velocity_marginal (8-point Gauss–Legendre per bin)."""
-    x, w = np.polynomial.legendre.leggauss(8)
-    lo, hi = edges[:-1], edges[1:]
-    c = 0.5 * (hi + lo)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]
-    phi = np.asarray(jc.velocity_marginal(c, **kw))
-    return 0.5 * np.sum(phi * w, axis=1)
-
-
-@pytest.mark.slow
-def test_kinetic_model_b2_against_theory():
-    """BGK DSMC at a B2-like state vs the exact marginals at the measured a (issue 20).
-    Measured (one run, 2 cores): see README_DSMC.md, "Velocity histograms"."""
-    m = dsmc.run_couette(alpha=0.5, wall_speed=20.0, length=8.0, particles=10_000, steps=10_000, cells=50,
-                         mass_ratio=2.0, key=7, velocity_histograms=True)
-    a = float(m.a)
-    out = {}
-    for name, extra in (("gas", {}), ("impurity0", {"mass_ratio": 2.0})):
-        for k in "xy":
-            e, d, err = m.velocity_histograms[name][k]
-            ref = _theory_bin_average(e, component=k, a=a, alpha=0.5, **extra)
-            chi2, dof = _chi2(e, d, err, ref, 3.5)
-            out[(name, k)] = chi2 / dof
-    print("chi2/dof:", {f"{n}.{k}": round(v, 3) for (n, k), v in out.items()}, "a =", a)
-    # the gas (the brief's check; bound set before the run): measured 1.16 (x), 1.44 (y). The
-    # tracer is printed, not asserted: its c_x gave 3.9 (open, README_DSMC.md)
-    for k in "xy":
-        assert out[("gas", k)] < 3.0

@@ -92,9 +92,10 @@ MIN_BLOCKS = 32
 #: Fewest effective samples N/(2τ_int) below which an error is flagged as unreliable (the
 #: error of the error is then > 16 %, and slow tails are likely missed).
 MIN_NEFF = 20.0
-#: Sokal's window constant: W is the first window with W >= c τ_int(W). On the DSMC ensembles of
-#: issue 25 (benchmarks/dsmc_error_bars.py) c = 6 put the replicate ratios at 1.09 on average
-#: (4.7 % rms closer to 1 than Wolff's rule); on AR(1) series it is within 3 % of the exact error.
+#: Sokal's window constant: W is the first window with W >= c τ_int(W). On the 64-member DSMC
+#: ensembles of issue 25 (benchmarks/dsmc_error_bars.py, 51 replicate ratios) c = 6 gives a
+#: geometric-mean scatter/error of 1.05 (Wolff's S = 3: 1.10); on AR(1) series it is within 3 % of
+#: the exact error of the mean.
 WINDOW_C = 6.0
 #: Wolff's window parameter S (τ_W = S/ln((2τ+1)/(2τ−1))) of the rule used until issue 25
 #: (``autocorrelation_error(x, S=WINDOW_S)``).
