@@ -333,12 +333,13 @@ def cmd_compare(args):
 def cmd_distributions(args):
     from . import distribution_figures as D
 
-    if args.steps < 400 or args.neg_steps < 400:
-        raise CLIError("--steps and --neg-steps must be >= 400")
+    if min(args.steps, args.neg_steps, args.usf_steps) < 400:
+        raise CLIError("--steps, --usf-steps and --neg-steps must be >= 400")
     paths = D.make_distributions(args.out, particles=args.particles, steps=args.steps, key=args.key,
-                                 cells=args.cells, hard_spheres=not args.no_hard_spheres,
-                                 hs_particles=args.hs_particles or args.particles, negative_gamma=not args.no_negative_gamma,
-                                 neg_particles=args.neg_particles or args.particles, neg_steps=args.neg_steps,
+                                 cells=args.cells, usf_particles=args.usf_particles, usf_steps=args.usf_steps,
+                                 hard_spheres=not args.no_hard_spheres,
+                                 hs_particles=args.hs_particles, negative_gamma=not args.no_negative_gamma,
+                                 neg_particles=args.neg_particles, neg_steps=args.neg_steps,
                                  progress=True)
     for p in paths:
         print(f"wrote {p}")
@@ -461,8 +462,8 @@ def build_parser():
     d = sub.add_parser("distributions", help="velocity distributions: DSMC histograms vs the exact distribution",
                        description="Velocity histograms of DSMC runs against the exact distribution of the bulk "
                                    "solution at the measured a (alpha = alpha12 = 0.5): the kinetic model's gas and "
-                                   "tracers (mu = 2, 0.5) at run B2 (c_x, c_y marginals with pulls, the joint "
-                                   "(c_x, c_y) density), inelastic hard spheres against the model's distribution, and "
+                                   "tracers (mu = 2, 0.5) at run B2 and in the uniform shear flow at a_th (c_x, c_y "
+                                   "marginals with pulls, the joint (c_x, c_y) density), inelastic hard spheres against the model's distribution, and "
                                    "the gamma < 0 branch in channels of increasing width against the c^-3 tail. PNG + "
                                    "CSV + JSON in --out.")
     d.add_argument("--out", required=True, help="output directory")
@@ -470,10 +471,13 @@ def build_parser():
     d.add_argument("--steps", type=_positive_int, default=10_000, help="steps of the B2 runs (3/8 transient)")
     d.add_argument("--cells", type=_positive_int, default=50, help="cells of the B2 runs (5 per unit length below)")
     d.add_argument("--key", type=int, default=0, help="random seed")
+    d.add_argument("--usf-particles", type=_positive_int, default=10_000,
+                   help="particles per species of the uniform-shear-flow run")
+    d.add_argument("--usf-steps", type=_positive_int, default=16_000, help="steps of the uniform-shear-flow run")
     d.add_argument("--hs-particles", type=_positive_int, default=10_000,
                    help="hard-sphere particles per species")
-    d.add_argument("--neg-particles", type=_positive_int, default=20_000, help="gas particles of the gamma < 0 channels")
-    d.add_argument("--neg-steps", type=_positive_int, default=30_000, help="steps of the gamma < 0 channels")
+    d.add_argument("--neg-particles", type=_positive_int, default=10_000, help="gas particles of the gamma < 0 channels")
+    d.add_argument("--neg-steps", type=_positive_int, default=20_000, help="steps of the gamma < 0 channels")
     d.add_argument("--no-hard-spheres", action="store_true", help="skip the hard-sphere run")
     d.add_argument("--no-negative-gamma", action="store_true", help="skip the gamma < 0 channels")
     d.set_defaults(func=cmd_distributions)

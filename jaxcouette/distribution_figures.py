@@ -3,12 +3,16 @@ r"""Velocity distributions: DSMC histograms against the exact distribution of th
 
 Three comparisons, each a DSMC run with velocity histograms (:mod:`jaxcouette.dsmc.histograms`,
 the run-averaged reduction) beside :func:`jaxcouette.velocity_marginal` /
-:func:`jaxcouette.velocity_distribution` at the run's measured a (docs/distribution.md):
+:func:`jaxcouette.velocity_distribution` at the run's measured a (docs/distribution.md), averaged
+over the positions of the histograms' window (the central 20 % of the cells: at run B2 out to
+s = 0.59 (T0/m)^{1/2} from the centre plane, where the local c_x marginal at |c| = 4 is 1.3× the
+centre's — the comparison with the centre plane alone is wrong there):
 
 * **kinetic model** (the BGK-type model's DSMC, what the theory solves): gas and tracers μ = 2, 0.5
-  at a γ > 0 state (default run B2: α = α12 = 0.5, U_w = 20, L = 8, docs/theory.md §9.5) — c_x and c_y
-  marginals on a log scale to |c| = 5 with pull panels, χ²/dof over |c| <= 4 with the histograms'
-  own errors; the joint (c_x, c_y) density as contours (the tilt of the shear);
+  at a γ > 0 state (default run B2: α = α12 = 0.5, U_w = 20, L = 8, docs/theory.md §9.5) and in the
+  uniform shear flow at a_th (a Lees–Edwards box: the theory's homogeneous state without walls) —
+  c_x and c_y marginals on a log scale to |c| = 5 with pull panels, χ²/dof over |c| <= 4 with the
+  histograms' own errors; the joint (c_x, c_y) density of B2 as contours (the tilt of the shear);
 * **hard spheres** at the same wall speed and channel, against the *kinetic model's* exact
   distribution at the hard-sphere run's measured a (gk reduction): what the model gets wrong about
   the distribution — χ²/dof, DSMC/theory at |c| = 2, 3, 4 and the flatness ⟨c⁴⟩/⟨c²⟩² of each marginal
@@ -35,7 +39,11 @@ ALPHA = 0.5
 MASS_RATIOS = (2.0, 0.5)
 #: the kinetic-model and hard-sphere runs: docs/theory.md §9.5 run B2 (U_w, L_sim)
 STATE = (20.0, 8.0)
-#: γ < 0 channels (U_w, L_sim) at a ≈ 0.64, 0.69, 0.71 (README_DSMC "Convergence study")
+#: one more state of the kinetic model: the uniform shear flow at a_th (Lees–Edwards box, no walls:
+#: the theory's homogeneous state exactly, γ = 0), gas and tracers, particles per species and steps
+USF_RUN = dict(particles=10_000, steps=16_000)
+#: γ < 0 channels (U_w, L_sim) at a ≈ 0.64, 0.69, 0.71 (README_DSMC "Convergence study"); their
+#: cells scale with L (5 per unit length at 50 cells for L = 10)
 NEGATIVE_RUNS = ((7.0, 10.0), (13.0, 20.0), (18.0, 30.0))
 #: the histograms of every run: 60 bins on [-6, 6], 2-D 40² on [-4, 4]², central 20 % of the cells
 HISTOGRAMS = dict(bins=60, range=6.0, bins_2d=40, range_2d=4.0, window=0.2)
@@ -50,21 +58,60 @@ def _log(progress, msg):
 
 
 # ------------------------------------------------------------------------------------ theory
-def theory_bin_average(edges, *, component, a, alpha=ALPHA, model="gk", mass_ratio=None, nodes=8):
-    """Bin averages of :func:`jaxcouette.velocity_marginal` over the bins ``edges`` (Gauss–Legendre,
-    ``nodes`` per bin): what a histogram of exact samples estimates."""
+#: the other component of the joint density is integrated over [-OTHER_MAX, OTHER_MAX] (trapezoid,
+#: OTHER_NODES points) for the marginals off the centre plane
+OTHER_MAX, OTHER_NODES = 12.0, 801
+
+
+def theory_marginal(c, *, component, a, alpha=ALPHA, model="gk", mass_ratio=None, positions=None, weights=None):
+    """The marginal φ_k(c) of the theory at the centre plane (:func:`jaxcouette.velocity_marginal`),
+    or — with ``positions`` (scaled distances s/(T0/m2)^{1/2} from the plane of extremal temperature)
+    and ``weights`` — its weighted average over those positions: what a histogram over a window
+    of cells estimates. Off the centre (k = "x" or "y") the joint density
+    :func:`jaxcouette.velocity_distribution` at each position is integrated over the other component
+    (trapezoid on [-12, 12], 801 nodes: within 3e-6 of the centre marginal at position 0)."""
     import jaxcouette as jc
 
+    c = np.asarray(c, float)
+    kw = dict(a=a, alpha=alpha, model=model, mass_ratio=mass_ratio)
+    if positions is None or np.all(np.asarray(positions) == 0) or component == "z":
+        return np.asarray(jc.velocity_marginal(c, component=component, **kw))
+    if component not in ("x", "y"):
+        raise ValueError(f"component must be 'x', 'y' or 'z', got {component!r}")
+    pos = np.asarray(positions, float).reshape(-1)
+    wt = np.ones_like(pos) if weights is None else np.asarray(weights, float).reshape(-1)
+    wt = wt / np.sum(wt)
+    o = np.linspace(-OTHER_MAX, OTHER_MAX, OTHER_NODES)
+    ow = np.full(o.size, o[1] - o[0])
+    ow[[0, -1]] *= 0.5
+    flat = c.reshape(-1)
+    grid = np.stack(np.broadcast_arrays(flat[:, None], o[None, :]), -1)
+    if component == "y":
+        grid = grid[..., ::-1]
+    out = np.zeros(flat.size)
+    for p, w in zip(pos, wt):
+        out += w * (np.asarray(jc.velocity_distribution(grid, position=float(p), **kw)) @ ow)
+    return out.reshape(c.shape)
+
+
+def theory_bin_average(edges, *, component, a, alpha=ALPHA, model="gk", mass_ratio=None, positions=None,
+                       weights=None, nodes=None):
+    """Bin averages of :func:`theory_marginal` over the bins ``edges`` (Gauss–Legendre, ``nodes`` per bin:
+    8 at the centre plane, 4 for a window average): what a histogram of exact samples estimates."""
+    off = positions is not None and not np.all(np.asarray(positions) == 0) and component != "z"
+    nodes = nodes or (4 if off else 8)
     x, w = np.polynomial.legendre.leggauss(nodes)
     lo, hi = edges[:-1], edges[1:]
     c = 0.5 * (hi + lo)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]
-    phi = np.asarray(jc.velocity_marginal(c, component=component, a=a, alpha=alpha, model=model,
-                                          mass_ratio=mass_ratio))
+    phi = theory_marginal(c, component=component, a=a, alpha=alpha, model=model, mass_ratio=mass_ratio,
+                          positions=positions, weights=weights)
     return 0.5 * np.sum(phi * w, axis=1)
 
 
-def theory_joint_bin_average(edges_x, edges_y, *, a, alpha=ALPHA, model="gk", mass_ratio=None, nodes=3):
-    """Bin averages of the joint density :func:`jaxcouette.velocity_distribution` (nodes² per bin)."""
+def theory_joint_bin_average(edges_x, edges_y, *, a, alpha=ALPHA, model="gk", mass_ratio=None, nodes=3,
+                             positions=None, weights=None):
+    """Bin averages of the joint density :func:`jaxcouette.velocity_distribution` (nodes² per bin),
+    at the centre plane or averaged over ``positions`` with ``weights`` (as :func:`theory_marginal`)."""
     import jaxcouette as jc
 
     x, w = np.polynomial.legendre.leggauss(nodes)
@@ -75,7 +122,12 @@ def theory_joint_bin_average(edges_x, edges_y, *, a, alpha=ALPHA, model="gk", ma
 
     cx, cy = pts(edges_x), pts(edges_y)
     grid = np.stack(np.meshgrid(cx, cy, indexing="ij"), -1)
-    phi = np.asarray(jc.velocity_distribution(grid, a=a, alpha=alpha, model=model, mass_ratio=mass_ratio))
+    pos = [None] if positions is None else list(np.asarray(positions, float).reshape(-1))
+    wt = np.ones(len(pos)) if weights is None else np.asarray(weights, float).reshape(-1)
+    wt = wt / np.sum(wt)
+    phi = sum(wi * np.asarray(jc.velocity_distribution(grid, a=a, alpha=alpha, model=model, mass_ratio=mass_ratio,
+                                                       position=None if p is None else float(p)))
+              for p, wi in zip(pos, wt))
     nx, ny = len(edges_x) - 1, len(edges_y) - 1
     phi = phi.reshape(nx, nodes, ny, nodes)
     return 0.25 * np.einsum("injm,n,m->ij", phi, w, w)
@@ -112,15 +164,25 @@ def _species_mass_ratio(m, species):
     return float(np.asarray(m.params.mass_ratio).reshape(-1)[j])
 
 
+def _window_positions(m, species):
+    """(positions, weights) of the window the histogram of ``species`` was sampled in (None: the
+    centre plane)."""
+    p = m.velocity_histograms[species].get("positions") if hasattr(m.velocity_histograms[species], "get") else None
+    return (None, None) if p is None else (np.asarray(p[0], float), np.asarray(p[1], float))
+
+
 def compare_histogram(m, species, component, *, a=None, model=None, cmax=CMAX) -> HistogramComparison:
     """The histogram ``component`` ("x", "y" or "z") of ``species`` of a single-run measurement
     against the theory of the kinetic model (``model``: default the scene's preset) at ``a``
-    (default the measured a), with the run's α and the species' μ."""
+    (default the measured a), with the run's α and the species' μ, averaged over the positions of
+    the histogram's window (``velocity_histograms[species]["positions"]``, :func:`theory_marginal`;
+    the z marginal at the centre plane)."""
     e, d, err = (np.asarray(x, float) for x in m.velocity_histograms[species][component])
     a = float(m.a) if a is None else float(a)
     model = m.scene.model if model is None else model
+    pos, wt = _window_positions(m, species)
     ref = theory_bin_average(e, component=component, a=a, alpha=float(m.params.alpha), model=model,
-                             mass_ratio=_species_mass_ratio(m, species))
+                             mass_ratio=_species_mass_ratio(m, species), positions=pos, weights=wt)
     centre = 0.5 * (e[1:] + e[:-1])
     keep = (np.abs(centre) <= cmax) & (err > 0)
     pulls = np.where(err > 0, (d - ref) / np.where(err > 0, err, 1.0), np.nan)
@@ -173,6 +235,33 @@ def run_histograms(*, collisions="bgk", alpha=ALPHA, wall_speed=STATE[0], length
     return m, notes
 
 
+def run_usf_histograms(*, alpha=ALPHA, particles=USF_RUN["particles"], steps=USF_RUN["steps"], key=0,
+                       mass_ratios=MASS_RATIOS, model="gk", progress=True):
+    """The uniform shear flow at a_th (:func:`jaxcouette.dsmc.run_usf`, Lees–Edwards box: every
+    particle counted) with velocity histograms; returns (measurement, short-run warnings)."""
+    from jaxcouette import dsmc
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", dsmc.ShortRunWarning)
+        m = dsmc.run_usf(alpha=alpha, mass_ratio=tuple(mass_ratios), particles=particles, steps=steps, key=key,
+                         model=model, velocity_histograms=dict(HISTOGRAMS), progress=progress)
+    notes = [str(w.message) for w in caught if issubclass(w.category, dsmc.ShortRunWarning)]
+    for n in notes:
+        _log(progress, f"[distributions]   ShortRunWarning: {n[:300]}")
+    return m, notes
+
+
+def run_kinetic_model(*, particles=20_000, steps=10_000, key=0, cells=50, usf_particles=USF_RUN["particles"],
+                      usf_steps=USF_RUN["steps"], progress=True):
+    """The kinetic-model runs of ``jaxcouette distributions``: run B2 (Couette, :data:`STATE`) and the
+    uniform shear flow at a_th; returns ``{"kinetic_model": (m, notes), "kinetic_model_usf": (m, notes)}``."""
+    U, L = STATE
+    return {"kinetic_model": run_histograms(wall_speed=U, length=L, particles=particles, steps=steps, key=key,
+                                            cells=cells, progress=progress),
+            "kinetic_model_usf": run_usf_histograms(particles=usf_particles, steps=usf_steps, key=key,
+                                                    progress=progress)}
+
+
 # ------------------------------------------------------------------------------------ figures
 def _new_figure(size):
     from .figures import new_figure
@@ -182,6 +271,9 @@ def _new_figure(size):
 
 def _state_label(m, what):
     a = float(m.a)
+    if m.scene.lees_edwards:
+        return (rf"{what}: uniform shear flow (Lees–Edwards), $\alpha=\alpha_{{12}}={float(m.params.alpha):g}$, "
+                rf"$a={a:.4f}\pm{float(m.a_err):.4f}$ ($a_{{\rm th}}$), $\gamma=0$")
     return (rf"{what}: $\alpha=\alpha_{{12}}={float(m.params.alpha):g}$, $U_w={float(m.params.wall_speed):g}$, "
             rf"$L={float(m.params.length):g}$ ($\lambda/\sqrt{{2}}$), $a={a:.3f}\pm{float(m.a_err):.3f}$, "
             rf"$\gamma={float(m.gamma):.4f}$")
@@ -194,7 +286,7 @@ def _marginal_panel(ax, axp, h: HistogramComparison, smooth_c, smooth_phi, title
     ok = inr & (h.density > 0)
     ax.errorbar(centre[ok], h.density[ok], yerr=h.err[ok], fmt="o", ms=3, color="tab:red", lw=0.8,
                 capsize=1.5, label=dsmc_label, zorder=3)
-    ax.plot(smooth_c, smooth_phi, "-", color="k", lw=1.3, label="theory (exact)")
+    ax.plot(smooth_c, smooth_phi, "-", color="k", lw=1.3, label="theory (exact, window average)")
     if show_gauss:
         ax.plot(smooth_c, np.exp(-smooth_c ** 2 / 2) / math.sqrt(2 * math.pi), ":", color="gray", lw=1,
                 label="unit Gaussian")
@@ -218,12 +310,11 @@ def _marginal_panel(ax, axp, h: HistogramComparison, smooth_c, smooth_phi, title
     axp.grid(alpha=0.3)
 
 
-def _smooth(m, species, component, a, model, n=201):
-    import jaxcouette as jc
-
+def _smooth(m, species, component, a, model, n=161):
     c = np.linspace(-PLOT_CMAX, PLOT_CMAX, n)
-    phi = np.asarray(jc.velocity_marginal(c, component=component, a=a, alpha=float(m.params.alpha), model=model,
-                                          mass_ratio=_species_mass_ratio(m, species)))
+    pos, wt = _window_positions(m, species)
+    phi = theory_marginal(c, component=component, a=a, alpha=float(m.params.alpha), model=model,
+                          mass_ratio=_species_mass_ratio(m, species), positions=pos, weights=wt)
     return c, phi
 
 
@@ -264,8 +355,9 @@ def plot_joint(m, path, *, title, a=None, model=None):
     for ax, sp in zip(axs, species):
         ex, ey, d2, e2 = m.velocity_histograms[sp]["xy"]
         ex, ey, d2 = (np.asarray(x, float) for x in (ex, ey, d2))
+        pos, wt = _window_positions(m, sp)
         th = theory_joint_bin_average(ex, ey, a=a, alpha=float(m.params.alpha), model=model,
-                                      mass_ratio=_species_mass_ratio(m, sp))
+                                      mass_ratio=_species_mass_ratio(m, sp), positions=pos, weights=wt)
         cx, cy = 0.5 * (ex[1:] + ex[:-1]), 0.5 * (ey[1:] + ey[:-1])
         cf = ax.contourf(cx, cy, np.log10(np.maximum(d2.T, 1e-6)), levels=np.log10(levels), cmap="Reds",
                          extend="both")
@@ -343,11 +435,13 @@ def _summary(m, notes, **kw):
                 numbers=distribution_numbers(m, **kw))
 
 
-def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, hard_spheres=True,
-                       hs_particles=10_000, hs_steps=None, negative_gamma=True, neg_particles=20_000,
-                       neg_steps=30_000, neg_runs=NEGATIVE_RUNS, progress=True):
-    """The whole ``jaxcouette distributions`` pipeline: the kinetic-model run (figures
-    ``distributions_marginals.png``, ``distributions_joint.png``), the hard-sphere run against the
+def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, usf_particles=USF_RUN["particles"],
+                       usf_steps=USF_RUN["steps"], hard_spheres=True, hs_particles=10_000, hs_steps=None,
+                       negative_gamma=True, neg_particles=10_000, neg_steps=20_000, neg_runs=NEGATIVE_RUNS,
+                       progress=True):
+    """The whole ``jaxcouette distributions`` pipeline: the kinetic-model runs (:func:`run_kinetic_model`:
+    B2, figures ``distributions_marginals.png`` and ``distributions_joint.png``; the uniform shear flow
+    at a_th, ``distributions_marginals_usf.png``), the hard-sphere run at B2 against the
     model's theory (``distributions_hard_spheres.png``), the γ < 0 channels
     (``distributions_negative_gamma.png``); every bin in ``distributions.csv``, settings, versions
     and the numbers of :func:`distribution_numbers` in ``distributions.json``. Returns the paths."""
@@ -362,16 +456,22 @@ def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, 
     U, L = STATE
     _log(progress, f"[distributions] kinetic-model DSMC: alpha = {ALPHA}, U_w = {U:g}, L = {L:g}, gas + tracers "
                    f"mu = {', '.join(f'{x:g}' for x in MASS_RATIOS)}, {particles} particles/species, {cells} cells, "
-                   f"{steps} steps ...")
+                   f"{steps} steps; then the uniform shear flow at a_th ({usf_particles} particles/species, "
+                   f"{usf_steps} steps) ...")
     t = time.perf_counter()
-    m, notes = run_histograms(particles=particles, steps=steps, key=key, cells=cells, progress=progress)
+    runs = run_kinetic_model(particles=particles, steps=steps, key=key, cells=cells, usf_particles=usf_particles,
+                             usf_steps=usf_steps, progress=progress)
     seconds["kinetic_model"] = time.perf_counter() - t
-    _log(progress, f"[distributions]   a = {float(m.a):.4f} ± {float(m.a_err):.4f} ({seconds['kinetic_model']:.0f} s)")
-    label = _state_label(m, "kinetic-model DSMC")
-    written.append(plot_marginals(m, out / "distributions_marginals.png", title=label + "; theory at the measured a"))
-    written.append(plot_joint(m, out / "distributions_joint.png", title=label))
-    rows += _rows("kinetic_model", m)
-    summary["kinetic_model"] = _summary(m, notes)
+    for tag, (m, notes) in runs.items():
+        _log(progress, f"[distributions]   {tag}: a = {float(m.a):.4f} ± {float(m.a_err):.4f}")
+        label = _state_label(m, "kinetic-model DSMC")
+        suffix = "_usf" if m.scene.lees_edwards else ""
+        written.append(plot_marginals(m, out / f"distributions_marginals{suffix}.png",
+                                      title=label + "; theory at the measured a"))
+        if not suffix:
+            written.append(plot_joint(m, out / "distributions_joint.png", title=label))
+        rows += _rows(tag, m)
+        summary[tag] = _summary(m, notes)
     if hard_spheres:
         _log(progress, f"[distributions] hard-sphere DSMC, same walls and channel, {hs_particles} particles/species ...")
         t = time.perf_counter()
@@ -405,7 +505,8 @@ def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, 
         w.writeheader()
         w.writerows(rows)
     written.append(out / "distributions.csv")
-    meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, mass_ratios=list(MASS_RATIOS), state=list(STATE), cells=cells,
+    meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, mass_ratios=list(MASS_RATIOS), state=list(STATE),
+                        usf_particles=usf_particles, usf_steps=usf_steps, cells=cells,
                         particles=particles, steps=steps, key=key, hard_spheres=hard_spheres, hs_particles=hs_particles,
                         hs_steps=hs_steps or steps, negative_gamma=negative_gamma,
                         negative_runs=[list(r) for r in neg_runs], neg_particles=neg_particles, neg_steps=neg_steps,

@@ -300,6 +300,80 @@ def _densities(counts, h):
     return out
 
 
+def _frames(scene, blocks):
+    """Per block b, the window's count-weighted frame relative to the run's final one, from the
+    cumulative frame sums stored at each block's end (``blocks`` (B, width)): ``(shift (B, 3),
+    scale (B,))`` (in units of the final frame's thermal speed) with c_final ≈ (1 + scale_b) c_b + shift_b (first order), the frame
+    of block b taken as the mean of the snapshots at its start and end."""
+    f0, f1 = frame_cells(scene)
+    lo, hi = window_cells(scene)
+    K0 = scene.velocity_histograms.counts_width
+    F = blocks[:, K0:].reshape(blocks.shape[0], f1 - f0, FRAME_COLUMNS)  # cumulative at block ends
+    Fm = 0.5 * (np.concatenate([F[:1], F[:-1]], 0) + F)  # during block b (block 0: its end)
+    win = slice(lo - f0, hi - f0)
+
+    def moments(G):
+        n = np.maximum(G[..., 0], 1.0)
+        u = G[..., 1:4] / n[..., None]
+        var = (G[..., 4] / n - np.sum(u * u, -1)) / 3.0  # T/m (the flow across a cell is common to both)
+        return u, np.sqrt(np.maximum(var, 1e-300))
+
+    ub, sb = moments(Fm[:, win])
+    uf, sf = moments(F[-1, win])
+    w = np.diff(np.concatenate([np.zeros((1, hi - lo)), F[:, win, 0]], 0), axis=0)  # particles per block and cell
+    w = w / np.maximum(np.sum(w, 1, keepdims=True), 1.0)
+    shift = np.sum(w[..., None] * (ub - uf[None]) / sf[None, :, None], 1)
+    scale = np.sum(w * (sb / sf[None] - 1.0), 1)
+    return shift, scale
+
+
+def _dlog_grad(n, dc, axis):
+    """d n/dc of bin counts along ``axis`` (central differences of log n where both neighbours hold
+    counts — smooth in the Gaussian-like tails — else of n; zero at the ends)."""
+    n = np.moveaxis(np.asarray(n, float), axis, 0)
+    g = np.zeros_like(n)
+    if n.shape[0] >= 3:
+        a, b, c = n[:-2], n[1:-1], n[2:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lg = b * (np.log(c) - np.log(a)) / (2 * dc)
+        g[1:-1] = np.where((a > 0) & (c > 0), lg, (c - a) / (2 * dc))
+    return np.moveaxis(g, 0, axis)
+
+
+def _corrected_blocks(scene, blocks):
+    """Block counts (B, counts_width) re-referred to the run's final frame (``"run"`` reduction;
+    first order in the frame's change, which falls like the run's own statistical error): block b
+    was reduced with the frame of its time, c_b, while the histogram is of c_final ≈ (1 + ρ_b) c_b +
+    δ_b, so its counts move by −∂_c[(δ_b + ρ_b c) n_b] (n_b ≈ the pooled counts × the block's share);
+    1-D and 2-D alike. Without it the frame's lag behind slow flow fluctuations shifted the c_x
+    histograms by up to 2 % of the thermal speed at run B2 (10⁴ steps)."""
+    h = scene.velocity_histograms
+    K0 = h.counts_width
+    n = np.asarray(blocks[:, :K0], float)
+    if h.reduction != "run" or n.shape[0] < 2:
+        return n
+    shift, scale = _frames(scene, blocks)
+    nb, nb2 = h.bins, h.bins_2d
+    d1, d2 = 2 * h.range / nb, 2 * h.range_2d / nb2
+    c1 = h.edges()[:-1] + 0.5 * d1
+    c2 = h.edges_2d()[:-1] + 0.5 * d2
+    tot = n[:, -1]
+    share = tot / max(np.sum(tot), 1.0)
+    out = n.copy()
+    for k in range(3):
+        N = n[:, k * nb:(k + 1) * nb].sum(0)
+        g = _dlog_grad(N, d1, 0)
+        term = (shift[:, k:k + 1] + scale[:, None] * c1[None]) * g[None] + scale[:, None] * N[None]
+        out[:, k * nb:(k + 1) * nb] -= share[:, None] * term
+    N2 = n[:, 3 * nb:3 * nb + nb2 * nb2].sum(0).reshape(nb2, nb2)
+    gx, gy = _dlog_grad(N2, d2, 0), _dlog_grad(N2, d2, 1)
+    term = ((shift[:, 0, None, None] + scale[:, None, None] * c2[None, :, None]) * gx[None]
+            + (shift[:, 1, None, None] + scale[:, None, None] * c2[None, None, :]) * gy[None]
+            + 2 * scale[:, None, None] * N2[None])
+    out[:, 3 * nb:3 * nb + nb2 * nb2] -= share[:, None] * term.reshape(n.shape[0], -1)
+    return out
+
+
 def reduce_histograms(scene, counts: dict, ensemble_shape=()):
     """``Measurement.velocity_histograms`` from per-block counts ``counts[species]`` of shape
     ensemble_shape + (blocks, width): ``{species: {"x": (edges, density, err), "y", "z",
@@ -316,10 +390,10 @@ def reduce_histograms(scene, counts: dict, ensemble_shape=()):
     keys = COMPONENTS + ("xy",)
     out = {}
     for name, arr in counts.items():
-        arr = np.asarray(arr, dtype=float)[..., :K0]  # the frame columns are not counts
+        arr = np.asarray(arr, dtype=float)
         res = {q: {k: [] for k in keys} for q in ("val", "err", "neff", "tau", "short")}
         for i in members:
-            blocks = arr[i]  # (B, width)
+            blocks = _corrected_blocks(scene, arr[i])  # (B, counts_width): the frame columns are not counts
             est = lambda S, nb: _densities(S["n"], h)  # noqa: E731
             with np.errstate(invalid="ignore", divide="ignore"):
                 full, reps = _errors.delete_one_replicates(est, {"n": blocks})

@@ -538,6 +538,32 @@ def _measure_one(result, bulk_fraction, centre_exclusion):
     return out
 
 
+def _add_histogram_positions(result, hist):
+    """Where the histograms were sampled: per species ``"positions"`` = (position, weight) of the
+    window's cells (ensemble shape + (cells,)): the scaled distance s/(T0/m2)^{1/2} of each cell
+    centre from the plane of extremal temperature (s = ∫ν2 dy of the gas profile, T0 its
+    temperature at s = 0) — the ``position`` of :func:`jaxcouette.velocity_distribution` — and the
+    cell's share of the species' counted particles; so the theory can be averaged over the window
+    the histogram averages over. Lees–Edwards: the one box cell at position 0."""
+    from .histograms import window_cells
+
+    lo, hi = window_cells(result.scene)
+    members = result.members(state=False)
+    for s_idx, name in enumerate(result.scene.species):
+        pos, wt = [], []
+        for r in members:
+            cnt = np.asarray(r.sums[name], float)[..., r.columns.index("1")].sum(0)[lo:hi]
+            if r.scene.lees_edwards:
+                pos.append(np.zeros(hi - lo))
+            else:
+                g = profiles(r, "gas")
+                T0 = float(np.interp(0.0, g["s"], g["T"]))
+                pos.append(np.asarray(g["s"][lo:hi]) / math.sqrt(T0))
+            wt.append(cnt / np.sum(cnt))
+        shape = tuple(result.ensemble_shape)
+        hist[name]["positions"] = tuple(np.stack(x).reshape(shape + (hi - lo,)) for x in (pos, wt))
+
+
 def _replicate_groups(params):
     """Group label per ensemble member: members with identical parameters share a label."""
     E = params.ensemble_shape[0]
@@ -596,6 +622,7 @@ def measure(result, *, bulk_fraction: float = 0.5, centre_exclusion: float = 0.2
     hist = None
     if getattr(result, "histograms", None) is not None:
         hist = reduce_histograms(result.scene, result.histograms, result.ensemble_shape)
+        _add_histogram_positions(result, hist)
         hs, hn, ht = histogram_flags(hist)
         short.update(hs)
         neff.update(hn)
