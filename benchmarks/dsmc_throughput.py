@@ -4,8 +4,8 @@ float64 vs float32 particles, the kinetic model (``bgk``) vs inelastic hard sphe
 
 System: Couette B2 of docs/theory.md §9.5 (gk, α = α12 = 0.5, μ = 2, L = 8, U_w = 20, 100 cells,
 Δt = 0.01), ``--particles`` per species. Speed = particle-updates per second of all species and
-members (:func:`jaxcouette.dsmc.throughput`: the compiled time loop as ``simulate`` runs it,
-sampling every 5th step, compilation excluded). Every configuration runs in its own process (two
+members (:func:`jaxcouette.dsmc.throughput`, ``jaxcouette/dsmc/diagnostics.py``: the compiled time
+loop as ``simulate`` runs it, sampling every 5th step, compilation excluded). Every configuration runs in its own process (two
 host devices need ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before jax starts) and
 the configurations are measured in ``--rounds`` interleaved rounds, best round kept (the machine
 may be shared). Writes ``dsmc_throughput.csv`` (+ ``.json`` with settings, versions, machine).
@@ -13,6 +13,12 @@ may be shared). Writes ``dsmc_throughput.csv`` (+ ``.json`` with settings, versi
     python benchmarks/dsmc_throughput.py [--particles 20000] [--steps 400] [--rounds 2]
     python benchmarks/dsmc_throughput.py --accuracy [--steps 10000]   # float32 vs float64 at B2
     python benchmarks/dsmc_throughput.py --scaling [--before REV] [--sizes 1e4,1e5,1e6] [--repeats 5]
+
+``--hcs [--before REV]``: the homogeneous cooling state (``run_hcs``: gas alone and with a tracer,
+hard spheres and the kinetic model, ``--particles`` per species) timed as a whole run after a first
+call that compiles it (the second call reuses its tables, so it compiles nothing), with the current
+code and, interleaved, with the package of revision REV — e.g. the HCS loop before it ran on
+``simulate`` (it drew its tables behind an ``optimization_barrier``). Writes ``dsmc_hcs_speed.csv``.
 
 ``--scaling``: cost per particle-update against N (10⁴…10⁶ gas particles, alone or with one tracer
 species of as many), both operators, float64 and float32; and the ensemble of ``jaxcouette
@@ -66,18 +72,26 @@ COMPARE_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0), (30.0, 6.0), (45.0, 5.0)
 
 
 def _timed_loop(scene, params, steps, repeats):
-    """(wall s/step, CPU s/step), medians of ``repeats`` timed calls of the compiled chunk program
-    as :func:`jaxcouette.dsmc.throughput` runs it, after a warm-up that sizes the event tables
-    (written against the run module's internals, so that the same harness times older revisions)."""
+    """(wall s/step, CPU s/step, tables), medians of ``repeats`` timed calls of the compiled chunk
+    program as :func:`jaxcouette.dsmc.throughput` runs it, after a warm-up that sizes the event
+    tables. The current code: ``dsmc.throughput`` itself (its ``tables`` field). An older revision
+    (``--before``, without that field): the same measurement written against its run module's
+    internals (module-level names, or private with a leading _ in still older ones)."""
     import time
 
     import jax
     import numpy as np
 
+    from jaxcouette import dsmc
+
+    if "tables" in getattr(dsmc.Throughput, "_fields", ()):
+        t = dsmc.throughput(scene, params, steps=steps, repeats=repeats,
+                            warmup=min(100, max(10, int(2e7 / (scene.total_particles * params.ensemble_size)))))
+        return t.seconds_per_step, t.cpu_seconds_per_step, t.tables
     from jaxcouette.dsmc import run as R
     from jaxcouette.dsmc.step import grow_budgets, table_budgets, table_caps
 
-    def run_fn(name):  # module-level in this revision; private (leading _) in older ones (--before)
+    def run_fn(name):
         return getattr(R, name, None) or getattr(R, "_" + name)
 
     params = R.check_params(scene, params)
@@ -151,6 +165,85 @@ def scaling_one(cfg):
         else:
             row.update(wall_speed=uw, length_sim=L)
         print(json.dumps(row), flush=True)
+
+
+HCS_CASES = (("hard_spheres", None), ("hard_spheres", 2.0), ("bgk", None), ("bgk", 2.0))
+
+
+def hcs_one(cfg):
+    """One process: run_hcs once to compile, then timed calls with the same tables (medians)."""
+    import time
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from jaxcouette import dsmc
+
+    kw = dict(alpha=0.5, particles=cfg["particles"], steps=cfg["steps"], transient=cfg["steps"] // 5, blocks=8,
+              key=0, collisions=cfg["collisions"], mass_ratio=cfg["mass_ratio"])
+    first = dsmc.run_hcs(**kw)
+    wall, cpu = [], []
+    for _ in range(cfg["repeats"]):
+        t, c = time.perf_counter(), time.process_time()
+        dsmc.run_hcs(**dict(kw, tables=first.budgets))
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    s_per_step = float(np.median(wall)) / cfg["steps"]
+    P = cfg["particles"] * (2 if cfg["mass_ratio"] else 1)
+    print(json.dumps(dict(cfg, ms_per_step=1e3 * s_per_step, ns_per_update=1e9 * s_per_step / P,
+                          cpu_ms_per_step=1e3 * float(np.median(cpu)) / cfg["steps"])), flush=True)
+
+
+def hcs_speed(args):
+    import shutil
+    import tempfile
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(here)
+    codes = [("now", root)]
+    tmp = None
+    if args.before:
+        tmp = tempfile.mkdtemp(prefix="jaxcouette-before-")
+        subprocess.run(f"git -C {root} archive {args.before} jaxcouette | tar -x -C {tmp}", shell=True, check=True)
+        codes.insert(0, (f"before ({args.before})", tmp))
+    rows = []
+    for rnd in range(args.rounds):
+        for coll, mu in HCS_CASES:
+            for name, path in codes:  # interleaved: before/now of one case one after the other
+                cfg = dict(code=name, round=rnd + 1, collisions=coll, mass_ratio=mu, particles=args.particles,
+                           steps=args.steps, repeats=args.repeats)
+                env = dict(os.environ, PYTHONPATH=path)
+                env.pop("XLA_FLAGS", None)
+                out = subprocess.run([sys.executable, __file__, "--hcs-one", json.dumps(cfg)], env=env, cwd=here,
+                                     capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+                r = json.loads(out)
+                rows.append(r)
+                print(f"round {r['round']} {r['code']:>20s} {coll:>12s} tracer={mu}: {r['ms_per_step']:8.2f} ms/step "
+                      f"(CPU {r['cpu_ms_per_step']:8.2f}) {r['ns_per_update']:7.1f} ns/update", flush=True)
+    if tmp:
+        shutil.rmtree(tmp, ignore_errors=True)
+    import common
+
+    print("\n" + common.machine())
+    for what in ("ms_per_step", "cpu_ms_per_step"):  # best round of wall and of CPU time per step
+        print(f"best of {args.rounds} rounds, {'wall' if what == 'ms_per_step' else 'CPU (all threads)'} ms/step:")
+        best = {}
+        for r in rows:
+            k = (r["code"], r["collisions"], r["mass_ratio"])
+            best[k] = min(best.get(k, float("inf")), r[what])
+        for coll, mu in HCS_CASES:
+            vals = {c: best[(c, coll, mu)] for c, _ in codes}
+            line = "  ".join(f"{c}: {v:.2f}" for c, v in vals.items())
+            if len(codes) == 2:
+                line += f"  before/now = {vals[codes[0][0]] / vals['now']:.2f}"
+            print(f"  {coll:>12s} tracer={mu}: {line}")
+    path = common.write_rows(rows, os.path.join(args.out, "dsmc_hcs_speed.csv"), system="HCS alpha = 0.5",
+                             particles=args.particles, steps=args.steps, before=args.before,
+                             load_at_end=os.getloadavg(), cores=os.cpu_count(),
+                             note="shared machine: best of rounds of the median of repeats")
+    print(f"wrote {path}")
 
 
 def scaling(args):
@@ -273,6 +366,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=5, help="--scaling: timed calls per measurement (median)")
     ap.add_argument("--updates", type=float, default=1e7, help="--scaling: particle-updates per timed call")
     ap.add_argument("--ensemble-particles", type=int, default=10_000, help="--scaling: per species and member")
+    ap.add_argument("--hcs", action="store_true", help="time run_hcs (and --before REV's), interleaved")
+    ap.add_argument("--hcs-one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--scaling-one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="out")
@@ -281,6 +376,10 @@ def main():
         return one(json.loads(args.one))
     if args.scaling_one:
         return scaling_one(json.loads(args.scaling_one))
+    if args.hcs_one:
+        return hcs_one(json.loads(args.hcs_one))
+    if args.hcs:
+        return hcs_speed(args)
     if args.scaling:
         return scaling(args)
     if args.accuracy:

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import cache
+from .programs import register_result, stored_jit
 from ._batching import bucketed, chunked
 from ._config import is_concrete
 from ._validate import check_real, choice
@@ -39,6 +40,7 @@ from .ffunctions import node_integrals
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result, explain
+from .system import resolve
 from .roots import implicit_root, newton_bisect
 from .trace import a2_from_nodes, a2_nodes, a2_of_gamma, slope_at_threshold_closed, threshold_a2
 
@@ -48,9 +50,12 @@ __all__ = [
     "gas_a2",
     "gas_rheology",
     "solve_gas",
+    "gas_block",
+    "gamma_root",
 ]
 
 
+@register_result
 class GasSolution(NamedTuple):
     """Reduced bulk state of the gas (a pytree; every field has the batch shape of ``a``).
 
@@ -140,12 +145,13 @@ def rheology_core(gamma, a, z, rule, z_nonneg=False, heat=True):
     )
 
 
-def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
+def gas_rheology(gamma, *, a, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Reduced rheology (:class:`GasRheology`) at a given curvature γ and shear rate a, without
     imposing the trace condition (docs/theory.md §5.1, §5.4); on the solution curve of :func:`solve_gas`
-    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`;
-    γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
+    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``), or ``system``, as in
+    :func:`solve_gas`; γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
     """
+    alpha, z, model = resolve(system, "gas_rheology", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, a, alpha, z)
     check_real("gamma", gamma)
@@ -154,9 +160,10 @@ def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
     return rheology_core(gamma, a, zz, get_rule(rule), z_nonneg=True)
 
 
-def gas_a2(gamma, *, alpha=None, z=None, model="gk", rule="default"):
+def gas_a2(gamma, *, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Explicit :math:`a^2(\gamma; z)` of the trace condition (docs/theory.md §5.2); any real γ;
-    ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`."""
+    ``alpha`` or ``z`` (with ``model``), or ``system``, as in :func:`solve_gas`."""
+    alpha, z, model = resolve(system, "gas_a2", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, alpha, z)
     check_real("gamma", gamma)
@@ -214,21 +221,33 @@ def _gamma_solve_warm(params, rule):
     return jnp.where(exists, g, jnp.nan)
 
 
+def _gamma_the_given_root(params, rule):
+    """The root passed in ``params[4]`` itself (found elsewhere): :func:`gas_block` with
+    ``given=True`` only attaches the implicit derivative and the rheology."""
+    return params[4]
+
+
 def _gamma_residual(g, params, rule):
     a, z = params[:2]
     return a2_of_gamma(g, z, rule) - a**2
 
 
-def gas_block(a, z, gc, a2c, gamma0=None, *, rule):
-    """Elementwise gas solve for given (a, z) and the critical point (γ_c, a_c²) of z (Newton from
-    ``gamma0`` where given and finite: :func:`gas_warm`)."""
+def _valid_gas(a, z):
+    return (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
+
+
+def gamma_root(a, z, gc, a2c, gamma0=None, *, rule, given=False):
+    """γ(a; z) alone (elementwise, unchecked, traceable), with its implicit-function derivative in
+    (a, z): the root of :func:`solve_gas` for given (a, z) and the critical point (γ_c, a_c²) of z.
+    Newton from ``gamma0`` where given and finite (a warm start); with ``given``, ``gamma0`` is
+    the root itself (found elsewhere: no iteration, only the implicit derivative). NaN (value and
+    tangent) for invalid inputs and where there is no solution (a < a_c)."""
     a_in, z_in = a, z
-    valid = (a >= 0) & (z >= 0) & jnp.isfinite(a) & jnp.isfinite(z)
-    a = jnp.where(valid, a, jnp.nan)
-    z = jnp.where(valid, z, jnp.nan)
+    valid = _valid_gas(a, z)
     a_safe = jnp.where(valid, a, 1.0)
     z_safe = jnp.where(valid, z, 0.25)
-    solve = functools.partial(_gamma_solve if gamma0 is None else _gamma_solve_warm, rule=rule)
+    how = _gamma_solve if gamma0 is None else (_gamma_the_given_root if given else _gamma_solve_warm)
+    solve = functools.partial(how, rule=rule)
     residual = functools.partial(_gamma_residual, rule=rule)
     # the critical point only bounds the bracket: its derivative enters a_c below, not γ (nor
     # does the start of the Newton iteration)
@@ -237,9 +256,21 @@ def gas_block(a, z, gc, a2c, gamma0=None, *, rule):
     # invalid entries: NaN values *and* NaN derivatives; `poison` is 0 where valid (exact zero
     # value and tangent there) and NaN elsewhere
     poison = jnp.where(valid, 0.0, jnp.nan)
-    gamma = jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
+    return jnp.where(valid, gamma, 0.0) + poison * (a_in + z_in)
+
+
+def gas_block(a, z, gc, a2c, gamma0=None, *, rule, given=False, heat=None):
+    """Elementwise gas solve for given (a, z) and the critical point (γ_c, a_c²) of z (unchecked,
+    traceable; a :class:`GasSolution`): :func:`gamma_root` (``gamma0``, ``given`` as there) and the
+    rheology. ``heat``: compute the heat flux (default: only in a cold solve, ``gamma0 is None``)."""
+    gamma = gamma_root(a, z, gc, a2c, gamma0, rule=rule, given=given)
+    valid = _valid_gas(a, z)
+    a = jnp.where(valid, a, jnp.nan)
+    z = jnp.where(valid, z, jnp.nan)
+    a_safe = jnp.where(valid, a, 1.0)
+    z_safe = jnp.where(valid, z, 0.25)
     g_safe = jnp.where(jnp.isfinite(gamma), gamma, 0.0)
-    rh = rheology_core(g_safe, a_safe, z_safe, rule, z_nonneg=True, heat=gamma0 is None)
+    rh = rheology_core(g_safe, a_safe, z_safe, rule, z_nonneg=True, heat=(gamma0 is None) if heat is None else heat)
     ok = jnp.isfinite(gamma)
     # trace condition Λ = 1 at the root (|Λ - 1| ~ rounding; 1e-12 leaves room for large a)
     tight = jnp.abs(rh.trace_residual) <= 1e-12 * jnp.maximum(1.0, a_safe**2)
@@ -274,23 +305,8 @@ def gas_with_critical(a, z, gc, a2c, rule):
     return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c))
 
 
-def gas_warm(a, z, gamma0, rule):
-    """Unchecked, traceable gas solve (a :class:`GasSolution`) continued from a given γ₀.
-
-    For an iteration that solves γ(a) again and again at slowly moving (a, z) (a fit): the
-    safeguarded Newton of :func:`solve_gas` in the same bracket, started at ``gamma0`` instead of
-    the threshold expansion (where ``gamma0`` is not finite, the usual start), so from a close
-    start it takes one or two steps instead of four to six. The root, and its implicit-function
-    derivatives in a and z, are those of :func:`solve_gas` (to root tolerance); ``gamma0`` gets no
-    derivative. Without the heat flux (``kappa``, ``phi`` are NaN: the fit needs none, and the
-    program is smaller). ``rule``: a quadrature rule object (:func:`jaxcouette.quadrature.get_rule`).
-    """
-    gc, a2c, _ = critical_safe(z, rule)
-    return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c, gamma0))
-
-
 # the program of every concrete gas solve (solve_gas, and the gas part of solve_impurity)
-solve_gas_given_critical = jax.jit(gas_with_critical, static_argnums=4)
+solve_gas_given_critical = stored_jit(gas_with_critical, static_argnums=4, name="solve_gas")
 
 
 def solve_gas_traced(a, z, rule):
@@ -316,7 +332,7 @@ def raise_first_failure(result, a, what, **context):
     raise ValueError(msg + f" [result {code.name}]; pass errors='nan' to get NaN and the result codes instead")
 
 
-def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="raise"):
+def solve_gas(a, *, alpha=None, z=None, model=None, rule="default", errors="raise", system=None):
     r"""Solve the gas: γ(a) and the reduced rheology at shear rate ``a``.
 
     Args:
@@ -329,6 +345,9 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
         errors: ``"raise"`` (default): a concrete (non-traced) call raises ``ValueError`` for bad
             input and for points without a solution; ``"nan"``: return NaN there, with the reason in
             ``result``.
+        system: a :class:`~jaxcouette.System` in place of ``alpha``/``z`` and ``model`` (its gas; its
+            tracers are ignored here). A keyword given as well must equal the system's value, else
+            ``ValueError`` naming both (:func:`jaxcouette.system.resolve`).
 
     Returns:
         :class:`GasSolution`. γ and every output are differentiable in a, alpha and z with
@@ -339,6 +358,7 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     a < a_c gives NaN and ``BELOW_CRITICAL``; nothing hangs (all loops have fixed budgets).
     """
     choice("errors", errors, ("raise", "nan"))
+    alpha, z, model = resolve(system, "solve_gas", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(a, alpha, z)
     check = concrete and errors == "raise"

@@ -10,6 +10,7 @@ docs/theory.md (the package never reads the spec at run time):
 * §9.5, run B2: the DSMC − theory offsets of the spec's 4×10⁴-particle validation run (used as the
   systematic allowance of the B2 test; the theory itself is evaluated here, at the measured a).
 """
+import dataclasses
 import json
 import math
 import os
@@ -195,6 +196,8 @@ def test_same_key_bit_identical_and_save_load(ens, ens_m, tmp_path):
     np.testing.assert_array_equal(back.params.wall_speed, params.wall_speed)
     meta = back.metadata
     assert meta["versions"]["jax"] == jax.__version__ and meta["settings"]["steps"] == ENS_RUN["steps"]
+    with pytest.raises(dataclasses.FrozenInstanceError):  # results are values: derive, never overwrite
+        back.scene = scene
     m2 = dsmc.measure(back)
     np.testing.assert_array_equal(m2.a, ens_m.a)
 
@@ -279,7 +282,7 @@ def test_checkpoint_kill_and_resume(ens, tmp_path):
     steps = 3000
     run = dict(key=7, steps=steps, transient=500, blocks=5, chunk_steps=250)
     code = CHILD_PRELUDE + f"""
-dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progress=False, **{run!r})
+dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every_seconds=0, progress=False, **{run!r})
 """
     child = subprocess.Popen([sys.executable, "-c", code], env=child_env())
     try:
@@ -305,8 +308,9 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
     # the same call again resumes; another run's call, or a damaged file, is refused and the
     # file is left as it was
     before = ck.read_bytes()
-    with pytest.raises(ValueError, match=r"checkpoint of another run \(params.wall_speed differ"):
-        dsmc.simulate(scene, params._replace(wall_speed=params.wall_speed + 1.0), checkpoint=ck, **run)
+    with pytest.raises(ValueError, match=r"checkpoint of another run \(params.wall_velocity_upper differ"):
+        dsmc.simulate(scene, params._replace(wall_velocity_upper=params.wall_velocity_upper + 1.0), checkpoint=ck,
+                      **run)
     with pytest.raises(ValueError, match=r"checkpoint of another run \(key differ"):
         dsmc.simulate(scene, params, checkpoint=ck, **dict(run, key=8))
     bad = tmp_path / "truncated.ckpt.npz"
@@ -322,28 +326,111 @@ dsmc.simulate(scene, params, checkpoint={str(ck)!r}, checkpoint_every=0, progres
 
 
 def test_run_couette_checkpoint_every_steps_resumes(ens, ens_m, tmp_path, monkeypatch):
-    """run_couette(checkpoint=PATH, checkpoint_every="<n> steps"): a run that dies right after
-    its first restart file is finished by the same call again, bit-identical to the fixture run."""
+    """run_couette(checkpoint=PATH, checkpoint_every_steps=n): a run that dies right after its
+    first restart file is finished by the same call again, bit-identical to the fixture run. The
+    older checkpoint_every takes a string with its unit (FutureWarning) and refuses a plain number
+    (it meant seconds) with an error naming both new keywords."""
     ck = tmp_path / "rc.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, run):
         write(path, run)
         raise KeyboardInterrupt("killed after the first restart file")
 
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every_steps=200)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     info = dsmc.load_checkpoint(ck)
     assert 200 <= info.position < ENS_RUN["steps"]
-    m = dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
+    with pytest.warns(FutureWarning, match="checkpoint_every_steps=200"):  # an old script, unit in the string
+        m = dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every="200 steps")
     for k in ("a", "gamma", "chi", "cov_a_chi"):
         assert np.array_equal(np.asarray(getattr(m, k)), np.asarray(getattr(ens_m, k))), k
     assert not ck.exists()
-    for bad in ("10 minutes", "0 steps", -1.0, "x steps"):
-        with pytest.raises(ValueError, match="checkpoint_every"):
-            dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every=bad)
+    with pytest.raises(ValueError, match=r"checkpoint_every=500 is ambiguous.*SECONDS.*"
+                                         r"checkpoint_every_seconds=500.*checkpoint_every_steps=500"):
+        dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, checkpoint_every=500)
+    for kw, name in ((dict(checkpoint_every="10 minutes"), "checkpoint_every"),
+                     (dict(checkpoint_every="0 steps"), "checkpoint_every"),
+                     (dict(checkpoint_every=-1.0), "checkpoint_every"),
+                     (dict(checkpoint_every_steps=0), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_steps=2.5), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_steps="200 steps"), "checkpoint_every_steps"),
+                     (dict(checkpoint_every_seconds=-1.0), "checkpoint_every_seconds"),
+                     (dict(checkpoint_every="200 steps", checkpoint_every_steps=200), "checkpoint_every")):
+        with pytest.raises(ValueError, match=name):
+            dsmc.run_couette(**ENS_KW, **ENS_RUN, checkpoint=ck, **kw)
+    assert not ck.exists()
+    # the interval rule: steps and/or seconds, whichever first; neither: every 300 s
+    iv = dsmc.checkpoint.checkpoint_interval
+    assert iv() == (None, 300.0) and iv(steps=500) == (500, None) and iv(seconds=0) == (None, 0.0)
+    both = iv(steps=500, seconds=60)
+    assert both.due(500, 1.0) and both.due(10, 60.0) and not both.due(499, 59.0)
+
+
+def test_wall_velocity_shift_is_galilean(ens, ens_m):
+    """Both walls of the fixture ensemble moved by V = 3 (wall_velocity_lower/upper; the same scene,
+    the same program, the same keys): a, γ, η*, N, M, P_yy/p, χ within one error of the unshifted
+    members (equal to rounding: the step is shift-invariant but for the last bits), u_x shifted by
+    V. The CSV rows keep wall_speed and wall_temperature beside the per-wall values."""
+    V = 3.0
+    scene, params = ens_setup()
+    shifted = params._replace(wall_velocity_lower=params.wall_velocity_lower + V,
+                              wall_velocity_upper=params.wall_velocity_upper + V)
+    r = dsmc.simulate(scene, shifted, **ENS_RUN)
+    m = dsmc.measure(r)
+    for k in ("a", "gamma", "eta", "N", "M", "Pyy", "chi"):
+        x, x0 = np.asarray(getattr(m, k)), np.asarray(getattr(ens_m, k))
+        assert np.all(np.abs(x - x0) <= np.asarray(getattr(ens_m, k + "_err"))), (k, x, x0)
+    for i in range(2):
+        du = dsmc.profiles(r, "gas", member=i)["u"][:, 0] - dsmc.profiles(ens, "gas", member=i)["u"][:, 0]
+        np.testing.assert_allclose(du, V, atol=1e-9)
+    row = m.rows()[0]
+    assert (row["wall_speed"], row["wall_temperature"]) == (4.0, 1.0)
+    assert (row["wall_velocity_lower"], row["wall_velocity_upper"]) == (-2.0 + V, 2.0 + V)
+
+
+def test_files_of_the_older_layout_load_and_resume(ens, tmp_path, monkeypatch):
+    """Result and checkpoint files written before the per-wall fields (format /1: params
+    wall_speed, wall_temperature) load as their symmetric walls, bit for bit: a result gives the
+    same measurement, a restart file (converted from one of this run) resumes to the fixture run."""
+    old_walls = lambda d: dict({k: v for k, v in d.items() if not k.startswith("wall_")},  # noqa: E731
+                               wall_speed=np.asarray(ens.params.wall_speed).tolist(),
+                               wall_temperature=np.asarray(ens.params.wall_temperature).tolist())
+    path = tmp_path / "r.npz"
+    ens.save(path)
+    with np.load(path) as f:
+        arrays = {k: np.array(f[k]) for k in f.files}
+    meta = json.loads(str(arrays.pop("metadata")))
+    meta["format"] = "jaxcouette.dsmc.result/1"
+    meta["settings"]["params"] = old_walls(meta["settings"]["params"])
+    np.savez(path, metadata=np.array(json.dumps(meta)), **arrays)
+    back = dsmc.load_result(path)
+    assert all(np.array_equal(a, b) for a, b in zip(back.params, ens.params))
+    ck = tmp_path / "old.ckpt.npz"
+    write = dsmc.checkpoint.write_checkpoint
+
+    def write_then_die(path, run):
+        write(path, run)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
+    scene, params = ens_setup()
+    with pytest.raises(KeyboardInterrupt):
+        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every_steps=200, **ENS_RUN)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
+    with np.load(ck) as f:
+        arrays = {k: np.array(f[k]) for k in f.files}
+    meta = json.loads(str(arrays.pop("checkpoint")))
+    meta["settings"]["format"] = "jaxcouette.dsmc.checkpoint/1"
+    p = old_walls({k[len("params_"):]: arrays.pop(k) for k in list(arrays) if k.startswith("params_")})
+    np.savez(ck, checkpoint=np.array(json.dumps(meta)), **{f"params_{k}": np.asarray(v) for k, v in p.items()},
+             **arrays)
+    assert all(np.array_equal(a, b) for a, b in zip(dsmc.load_checkpoint(ck).params, params))
+    resumed = dsmc.simulate(scene, params, checkpoint=ck, **ENS_RUN)
+    assert resumed.metadata["resumed_from"]["position"] >= 200 and resumed.scene is scene  # a new value
+    assert same_sums(resumed, ens) and same_state(resumed.state, ens.state)
 
 
 def test_equal_models_are_one_scene_one_program_one_checkpoint(ens, tmp_path, monkeypatch):
@@ -355,17 +442,17 @@ def test_equal_models_are_one_scene_one_program_one_checkpoint(ens, tmp_path, mo
     assert s_gk == s_obj == s_lab and hash(s_gk) == hash(s_obj) == hash(s_lab) and s_obj.model == "gk"
     ck = tmp_path / "gk.ckpt.npz"
     run = dict(ENS_RUN, steps=300, transient=100)
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, r):
         write(path, r)
         raise KeyboardInterrupt
 
     with dsmc.CompileCounter() as cc:
-        monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+        monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
         with pytest.raises(KeyboardInterrupt):
-            dsmc.simulate(s_gk, p, checkpoint=ck, checkpoint_every=0, **run)
-        monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+            dsmc.simulate(s_gk, p, checkpoint=ck, checkpoint_every_seconds=0, **run)
+        monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
         r = dsmc.simulate(s_obj, p, checkpoint=ck, **run)  # the jc.GK call resumes the "gk" file
         straight = dsmc.simulate(s_gk, p, **run)
     assert cc.count == 0, cc.count
@@ -410,16 +497,16 @@ def test_custom_model_run_saves_loads_and_resumes(tmp_path, monkeypatch):
                                  mass_ratio=2.0, model=model)
     run = dict(key=3, steps=400, transient=100, blocks=3, chunk_steps=100)
     ck = tmp_path / "c.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, r):
         write(path, r)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every=0, **run)
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+        dsmc.simulate(scene, params, checkpoint=ck, checkpoint_every_seconds=0, **run)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     assert dsmc.load_checkpoint(ck).scene == scene
     r = dsmc.simulate(scene, params, checkpoint=ck, **run)
     assert same_sums(r, dsmc.simulate(scene, params, **run))
@@ -449,39 +536,39 @@ def test_measurement_carries_its_system_and_the_numpy_shapes(two_tracers, ens_m)
         ens_m.system
 
 
-def test_measurement_to_fit_data_on_real_runs(two_tracers, ens_m):
-    """Measurement -> FitData on real runs: the chosen tracer by index or mass ratio, its μ and ω
-    set, values and covariances those of the measurement; mixtures of systems refused by name."""
+def test_measurements_to_fit_data_on_real_runs(two_tracers, ens_m):
+    """Measurement -> FitData (FitData.from_measurements, the one route) on real runs: the chosen
+    tracer by index or mass ratio, its μ and ω set, values and covariances those of the measurement,
+    the runs' System carried; mixtures of systems refused by name."""
     from jaxcouette.fit import FitData
 
     m = two_tracers
-    d = m.to_fit_data(tracer=1)
+    d = FitData.from_measurements(m, tracer=1)
     assert isinstance(d, FitData) and d.mass_ratio == 0.5 and d.size_ratio == 1.0
+    assert d.system == m.system.select(1) and d.system.tracers[0].alpha12 == 0.5
     np.testing.assert_array_equal(d.a, m.a)
     np.testing.assert_array_equal(d.chi, m.chi[:, 1])
     np.testing.assert_array_equal(d.cov_a_chi, m.cov_a_chi[:, 1])
     np.testing.assert_array_equal(d.cov_gamma_chi, m.cov_gamma_chi[:, 1])
     np.testing.assert_array_equal(d.cov_a_gamma, m.cov_a_gamma)
-    assert m.system.select(1).alpha12 == 0.5 and not d.notes
-    e = m.to_fit_data(tracer=0.5)
+    assert not d.notes
+    e = FitData.from_measurements(m, tracer=0.5)
     assert all(np.array_equal(getattr(d, k), getattr(e, k)) for k in ("a", "chi", "chi_err"))
     with pytest.raises(ValueError, match=r"2 tracer species \(mass ratios \[2.0, 0.5\]\)"):
-        m.to_fit_data()
+        FitData.from_measurements(m)
     with pytest.raises(ValueError, match="tracer=3: the system's tracer mass ratios"):
-        m.to_fit_data(tracer=3.0)
-    gas = m.to_fit_data(observables=("gamma",))
-    assert gas.chi is None and gas.mass_ratio is None and gas.a.shape == (2,)
+        FitData.from_measurements(m, tracer=3.0)
+    with pytest.raises(ValueError, match=r"mass_ratio=2.0 but the measurements were run with mass_ratio = 0.5"):
+        FitData.from_measurements(m, tracer=1, mass_ratio=2.0)
+    gas = FitData.from_measurements(m, observables=("gamma",))
+    assert gas.chi is None and gas.mass_ratio is None and gas.a.shape == (2,) and gas.system == m.system.gas()
     # several runs of one system concatenate; another system is refused, naming what differs
-    both = dsmc.fit_data([m.member(0), m], tracer=2.0)
+    both = FitData.from_measurements([m.member(0), m], tracer=2.0)
     assert both.a.shape == (3,) and both.mass_ratio == 2.0
     with pytest.raises(ValueError, match=r"member 1 is another physical system than .* member 0 \(alpha"):
-        ens_m.to_fit_data()
+        FitData.from_measurements(ens_m)
     with pytest.raises(ValueError, match=r"alpha \(1.0 vs 0.5\)"):
-        dsmc.fit_data([m.member(0), ens_m.member(1)], tracer=0)
-    # the fit's own entry point reads the real Measurement the same way
-    f = FitData.from_measurements(m, tracer=0.5)
-    np.testing.assert_array_equal(f.chi, d.chi)
-    assert f.mass_ratio == 0.5
+        FitData.from_measurements([m.member(0), ens_m.member(1)], tracer=0)
 
 
 # ---------------------------------------------------------------------------- float32 particles
@@ -564,6 +651,33 @@ def test_walls_emit_a_flux_maxwellian_at_the_wall_temperature():
     assert abs(np.mean(v[:, 0])) < 5 * math.sqrt(T_w / N) and abs(np.mean(v[:, 2])) < 5 * math.sqrt(T_w / N)
 
 
+def test_each_wall_emits_its_own_flux_maxwellian():
+    """Per-wall values (wall_velocity_lower/upper, wall_temperature_lower/upper): particles about to
+    cross the lower wall (u = 1.5, T = 0.5) and the upper wall (u = -1, T = 2) are re-emitted from
+    their own wall's flux Maxwellian (⟨v_x⟩ = u, var v_x = var v_z = T, ⟨v_y²⟩ = 2T, v_y away from
+    the wall). Tolerances: 5 standard errors of the N/2 = 10 000 means, as in the test above (the
+    shapes of the test above: its compiled operations are reused)."""
+    N = 20_000
+    walls = dict(lower=(1.5, 0.5), upper=(-1.0, 2.0))
+    scene, params = dsmc.couette(alpha=1.0, length=8.0, particles=N,
+                                 wall_velocity_lower=walls["lower"][0], wall_velocity_upper=walls["upper"][0],
+                                 wall_temperature_lower=walls["lower"][1], wall_temperature_upper=walls["upper"][1])
+    st = dsmc.init_state(scene, params, 4)
+    half = float(params.length) / 2
+    top = np.arange(N) < N // 2
+    y = jnp.where(top, half - 1e-4, -half + 1e-4)
+    v = jnp.stack([jnp.zeros(N), jnp.where(top, 3.0, -3.0), jnp.zeros(N)], axis=1)
+    new = dsmc.single_step(scene, params, st._replace(species=(st.gas._replace(y=y, v=v),))).state.gas
+    vv, yy, n = np.asarray(new.v), np.asarray(new.y), N // 2
+    for sel, (u, T), sign in ((top, walls["upper"], -1), (~top, walls["lower"], 1)):
+        w = vv[sel]
+        assert np.all(sign * w[:, 1] > 0) and np.all(np.abs(yy[sel]) < half)
+        assert abs(np.mean(w[:, 0]) - u) < 5 * math.sqrt(T / n) and abs(np.mean(w[:, 2])) < 5 * math.sqrt(T / n)
+        assert abs(np.mean((w[:, 0] - u) ** 2) - T) < 5 * T * math.sqrt(2 / n)
+        assert abs(np.mean(w[:, 2] ** 2) - T) < 5 * T * math.sqrt(2 / n)
+        assert abs(np.mean(w[:, 1] ** 2) - 2 * T) < 5 * 2 * T / math.sqrt(n)
+
+
 def test_relaxation_conserves_on_average_and_drag_cools():
     """One collision stage in a homogeneous box: momentum and energy are conserved by the BGK step
     (Lees–Edwards: exactly; walls: on average, no fix-up), and the drag multiplies the peculiar
@@ -630,6 +744,12 @@ def test_measurement_is_the_theory_dialect(ens, ens_m):
     m = ens_m
     gas_names = set(jc.GasSolution._fields) & set(dsmc.GAS_FIELDS)
     assert gas_names == set(dsmc.GAS_FIELDS)
+    # the Measurement's fields are generated from the two lists and the suffixes (one source of truth)
+    names = {f.name for f in dataclasses.fields(dsmc.Measurement)}
+    measured = {k + s for k in dsmc.GAS_FIELDS + dsmc.IMPURITY_FIELDS for s in ("", "_err", "_neff", "_ens_err")}
+    assert names - measured == {"cov_a_gamma", "cov_a_chi", "cov_gamma_chi", "p_spread", "du_max", "n_ratio_spread",
+                                "chi_spread", "replicates", "params", "scene", "run", "velocity_histograms"}
+    assert measured <= names
     assert set(dsmc.IMPURITY_FIELDS) <= set(jc.ImpuritySolution._fields)
     assert m.a.shape == (2,) and m.chi.shape == (2, 1) and m.cov_a_chi.shape == (2, 1)
     assert m.replicates["chi"].shape == (2, ENS_RUN["blocks"], 1)

@@ -150,17 +150,17 @@ def test_checkpoint_resume_keeps_the_counts(equilibrium, tmp_path, monkeypatch):
     (the frame columns — the run-averaged moments the counts are reduced with — included)."""
     on, _ = equilibrium
     ck = tmp_path / "h.ckpt.npz"
-    write = dsmc.run._write_checkpoint
+    write = dsmc.checkpoint.write_checkpoint
 
     def write_then_die(path, run):
         write(path, run)
         raise KeyboardInterrupt("killed after the first restart file")
 
-    run = dict(EQ_RUN, chunk_steps=1000, checkpoint=ck, checkpoint_every="1000 steps")
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write_then_die)
+    run = dict(EQ_RUN, chunk_steps=1000, checkpoint=ck, checkpoint_every_steps=1000)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write_then_die)
     with pytest.raises(KeyboardInterrupt):
         dsmc.simulate(on.scene, on.params, **run)
-    monkeypatch.setattr(dsmc.run, "_write_checkpoint", write)
+    monkeypatch.setattr(dsmc.checkpoint, "write_checkpoint", write)
     assert 100 < dsmc.load_checkpoint(ck).position < 4000
     back = dsmc.simulate(on.scene, on.params, **run)
     for k in on.histograms:

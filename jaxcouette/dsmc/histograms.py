@@ -100,6 +100,31 @@ class HistogramSettings(NamedTuple):
         """Columns of the counts (see :func:`histogram_width` for the whole vector of a scene)."""
         return self.counts_width
 
+    def window_cells(self, ncells: int):
+        """(first, last + 1) cell of the sampling window of a scene of ``ncells`` cells (see
+        :func:`window_cells`)."""
+        C = ncells
+        if C == 1:
+            return 0, 1
+        n = max(1, int(round(self.window * C)))
+        if (C - n) % 2:
+            n += 1 if n < C else -1
+        lo = (C - n) // 2
+        return lo, lo + n
+
+    def frame_cells(self, ncells: int):
+        """(first, last + 1) cell of the ``"run"`` frame (see :func:`frame_cells`)."""
+        if self.reduction != "run":
+            return 0, 0
+        lo, hi = self.window_cells(ncells)
+        return max(lo - 1, 0), min(hi + 1, ncells)
+
+    def vector_width(self, ncells: int) -> int:
+        """Columns of a species' whole histogram vector at ``ncells`` cells: the counts, then
+        (``"run"``) :data:`FRAME_COLUMNS` frame sums per frame cell (:func:`histogram_width`)."""
+        f0, f1 = self.frame_cells(ncells)
+        return self.counts_width + FRAME_COLUMNS * (f1 - f0)
+
     def edges(self):
         return np.linspace(-self.range, self.range, self.bins + 1)
 
@@ -150,30 +175,19 @@ def histogram_settings(value):
 def window_cells(scene):
     """(first, last + 1) cell of the sampling window: the central ``window`` fraction of the cells
     (at least one cell, symmetric); Lees–Edwards: the one box cell."""
-    C = scene.ncells
-    if C == 1:
-        return 0, 1
-    n = max(1, int(round(scene.velocity_histograms.window * C)))
-    if (C - n) % 2:
-        n += 1 if n < C else -1
-    lo = (C - n) // 2
-    return lo, lo + n
+    return scene.velocity_histograms.window_cells(scene.ncells)
 
 
 def frame_cells(scene):
     """(first, last + 1) cell whose cumulative moments the ``"run"`` reduction keeps: the window
     and one neighbour on each side (for the interpolation to the particles' y); none otherwise."""
-    if scene.velocity_histograms.reduction != "run":
-        return 0, 0
-    lo, hi = window_cells(scene)
-    return max(lo - 1, 0), min(hi + 1, scene.ncells)
+    return scene.velocity_histograms.frame_cells(scene.ncells)
 
 
 def histogram_width(scene) -> int:
     """Columns of a species' histogram vector: the counts, then (``"run"``) the frame columns,
     :data:`FRAME_COLUMNS` per :func:`frame_cells` cell."""
-    f0, f1 = frame_cells(scene)
-    return scene.velocity_histograms.counts_width + FRAME_COLUMNS * (f1 - f0)
+    return scene.velocity_histograms.vector_width(scene.ncells)
 
 
 def _bin(x, lo, hi, n):
@@ -279,7 +293,7 @@ def carry_frame(scene, fresh, done):
         return fresh
     S, K0 = len(scene.species), h.counts_width
     out = list(fresh)
-    for j in range(S, len(fresh)):
+    for j in range(S, 2 * S):  # the histogram vectors (then, HCS: its observables)
         a = np.array(fresh[j])
         a[..., K0:] = np.asarray(done[j])[..., K0:]
         out[j] = jnp.asarray(a)

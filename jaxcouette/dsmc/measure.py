@@ -49,7 +49,7 @@ from . import errors as _errors
 from .histograms import histogram_flags, reduce_histograms
 
 __all__ = ["GAS_FIELDS", "IMPURITY_FIELDS", "Measurement", "RunInfo", "Jackknife", "TheoryComparison",
-           "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory", "fit_data"]
+           "cell_moments", "profiles", "measure", "jackknife", "compare_with_theory"]
 
 GAS_FIELDS = ("a", "gamma", "eta", "N", "M", "Pyy", "kappa", "phi")
 IMPURITY_FIELDS = ("chi", "eta1", "N1", "M1", "Pyy1", "kappa1", "phi1")
@@ -71,29 +71,45 @@ class RunInfo(NamedTuple):
     updates_per_s: float
 
 
-_VALUES = (tuple(f for k in GAS_FIELDS + IMPURITY_FIELDS for f in (k, k + "_err"))
-           + _COVARIANCES + _GAS_CHECKS + _IMPURITY_CHECKS)
-_DATA = _VALUES + ("replicates", "params")
-#: per field: effective independent samples of its error, and the ensemble (replicate) error
-_ERROR_INFO = (tuple(k + "_neff" for k in GAS_FIELDS + IMPURITY_FIELDS)
-               + tuple(k + "_ens_err" for k in GAS_FIELDS + IMPURITY_FIELDS))
-_VALUES = _VALUES + _ERROR_INFO
-_DATA = _DATA + _ERROR_INFO
+#: the fields of a Measurement, all generated from GAS_FIELDS + IMPURITY_FIELDS and the suffixes:
+#: each measured value with its error, the covariances and checks (in this order, then the pytree's
+#: replicates and params), then per measured value the effective samples and the ensemble error
+_MEASURED = GAS_FIELDS + IMPURITY_FIELDS
+_SUFFIXES_REQUIRED = ("", "_err")
+_SUFFIXES_ERROR_INFO = ("_neff", "_ens_err")
+_VALUE_FIELDS = (tuple(k + s for k in _MEASURED for s in _SUFFIXES_REQUIRED)
+                 + _COVARIANCES + _GAS_CHECKS + _IMPURITY_CHECKS)
+_ERROR_INFO = tuple(k + s for s in _SUFFIXES_ERROR_INFO for k in _MEASURED)
+_VALUES = _VALUE_FIELDS + _ERROR_INFO
+_DATA = _VALUE_FIELDS + ("replicates", "params") + _ERROR_INFO
 #: fields with a trailing species axis (one value per impurity species; none for a scalar tracer)
-_SPECIES_VALUES = (tuple(k + s for k in IMPURITY_FIELDS for s in ("", "_err", "_neff", "_ens_err"))
+_SPECIES_VALUES = (tuple(k + s for k in IMPURITY_FIELDS for s in _SUFFIXES_REQUIRED + _SUFFIXES_ERROR_INFO)
                    + ("cov_a_chi", "cov_gamma_chi") + _IMPURITY_CHECKS)
 
 
-@dataclasses.dataclass(frozen=True)
+def _generated_fields(cls):
+    """A frozen dataclass of ``cls`` (methods only) with the fields generated from the one list:
+    required ``_VALUE_FIELDS + (replicates, params)``, then, defaulting to None, ``scene``, ``run``,
+    ``_ERROR_INFO`` and ``velocity_histograms``."""
+    required = _VALUE_FIELDS + ("replicates", "params")
+    optional = ("scene", "run") + _ERROR_INFO + ("velocity_histograms",)
+    cls.__annotations__ = {name: Any for name in required + optional}
+    for name in optional:
+        setattr(cls, name, None)
+    return dataclasses.dataclass(frozen=True)(cls)
+
+
+@_generated_fields
 class Measurement:
     r"""Bulk values of a DSMC run with their errors (a pytree; one entry per ensemble member).
 
-    Gas fields (ensemble shape): ``a, gamma, eta, N, M, Pyy, kappa, phi``; impurity fields
-    (ensemble shape + ``(n_impurities,)``): ``chi, eta1, N1, M1, Pyy1, kappa1, phi1``; each with
-    ``<name>_err`` (correlation-aware error, :mod:`~jaxcouette.dsmc.errors`), ``<name>_neff``
-    (effective independent samples behind it; < 20 means the run is too short to estimate its
-    own error, and :func:`measure` warns) and ``<name>_ens_err`` (the scatter of the ensemble
-    members with identical parameters: the error of one member, NaN without such replicates).
+    Gas fields (ensemble shape): ``a, gamma, eta, N, M, Pyy, kappa, phi`` (:data:`GAS_FIELDS`);
+    impurity fields (ensemble shape + ``(n_impurities,)``): ``chi, eta1, N1, M1, Pyy1, kappa1,
+    phi1`` (:data:`IMPURITY_FIELDS`); each with ``<name>_err`` (correlation-aware error,
+    :mod:`~jaxcouette.dsmc.errors`), ``<name>_neff`` (effective independent samples behind it;
+    < 20 means the run is too short to estimate its own error, and :func:`measure` warns) and
+    ``<name>_ens_err`` (the scatter of the ensemble members with identical parameters: the error
+    of one member, NaN without such replicates) — the fields are generated from those two lists.
     Covariances from the same analysis (what a fit with errors in a needs):
     ``cov_a_gamma``, ``cov_a_chi``, ``cov_gamma_chi``. Checks (docs/theory.md §9.3.4): ``p_spread``
     (relative spread of p = nT over the bulk cells), ``du_max`` = max|u1 − u2|,
@@ -102,85 +118,11 @@ class Measurement:
     axes), for any other covariance (:meth:`covariance`) or derived quantity (its pseudo-values,
     :func:`~jaxcouette.dsmc.errors.pseudo_values`). ``params``: the run's
     :class:`~.params.Params`; static: ``scene`` and ``run`` (:class:`RunInfo`).
-    Lees–Edwards runs have γ = 0 (error 0) and NaN heat-flux fields.
+    ``velocity_histograms`` (opt-in, :func:`~jaxcouette.dsmc.histograms.reduce_histograms`):
+    ``[species][component]`` = ``(edges, density, density_err)``, ``[species]["xy"]`` =
+    ``(edges_x, edges_y, density, density_err)``; None unless the scene sampled them.
+    Lees–Edwards runs have γ = 0 (error 0) and NaN heat-flux fields. Immutable (frozen).
     """
-
-    a: Any
-    a_err: Any
-    gamma: Any
-    gamma_err: Any
-    eta: Any
-    eta_err: Any
-    N: Any
-    N_err: Any
-    M: Any
-    M_err: Any
-    Pyy: Any
-    Pyy_err: Any
-    kappa: Any
-    kappa_err: Any
-    phi: Any
-    phi_err: Any
-    chi: Any
-    chi_err: Any
-    eta1: Any
-    eta1_err: Any
-    N1: Any
-    N1_err: Any
-    M1: Any
-    M1_err: Any
-    Pyy1: Any
-    Pyy1_err: Any
-    kappa1: Any
-    kappa1_err: Any
-    phi1: Any
-    phi1_err: Any
-    cov_a_gamma: Any
-    cov_a_chi: Any
-    cov_gamma_chi: Any
-    p_spread: Any
-    du_max: Any
-    n_ratio_spread: Any
-    chi_spread: Any
-    replicates: Any
-    params: Any
-    scene: Any = None
-    run: Any = None
-    # error analysis (jaxcouette.dsmc.errors): effective samples and ensemble errors per field
-    a_neff: Any = None
-    gamma_neff: Any = None
-    eta_neff: Any = None
-    N_neff: Any = None
-    M_neff: Any = None
-    Pyy_neff: Any = None
-    kappa_neff: Any = None
-    phi_neff: Any = None
-    chi_neff: Any = None
-    eta1_neff: Any = None
-    N1_neff: Any = None
-    M1_neff: Any = None
-    Pyy1_neff: Any = None
-    kappa1_neff: Any = None
-    phi1_neff: Any = None
-    a_ens_err: Any = None
-    gamma_ens_err: Any = None
-    eta_ens_err: Any = None
-    N_ens_err: Any = None
-    M_ens_err: Any = None
-    Pyy_ens_err: Any = None
-    kappa_ens_err: Any = None
-    phi_ens_err: Any = None
-    chi_ens_err: Any = None
-    eta1_ens_err: Any = None
-    N1_ens_err: Any = None
-    M1_ens_err: Any = None
-    Pyy1_ens_err: Any = None
-    kappa1_ens_err: Any = None
-    phi1_ens_err: Any = None
-    #: opt-in velocity histograms (:func:`~jaxcouette.dsmc.histograms.reduce_histograms`):
-    #: ``[species][component]`` = ``(edges, density, density_err)``, ``[species]["xy"]`` =
-    #: ``(edges_x, edges_y, density, density_err)``; None unless the scene sampled them
-    velocity_histograms: Any = None
 
     @property
     def ensemble_shape(self) -> tuple:
@@ -200,10 +142,6 @@ class Measurement:
         from .params import common_system
 
         return common_system(self.systems)
-
-    def to_fit_data(self, *, tracer=None, observables=None):
-        """This measurement as :class:`jaxcouette.fit.FitData` (see :func:`fit_data`)."""
-        return fit_data(self, tracer=tracer, observables=observables)
 
     def covariance(self, x, y):
         """Covariance of fields ``x`` and ``y`` from the block replicates, by the analysis of the
@@ -234,7 +172,8 @@ class Measurement:
 
     def rows(self) -> list:
         """Flat rows (one per member) for CSV/JSON: every field, impurity fields suffixed by the
-        species index when there is more than one impurity species, plus the parameters."""
+        species index when there is more than one impurity species, plus the parameters (with
+        the relative ``wall_speed`` and the mean ``wall_temperature`` beside the per-wall values)."""
         ms = [self.member(i) for i in range(self.ensemble_shape[0])] if self.ensemble_shape else [self]
         out = []
         for m in ms:
@@ -247,7 +186,10 @@ class Measurement:
                 else:
                     for j in range(T):
                         r[k if T == 1 else f"{k}_{j}"] = float(v[j])
-            for k, v in m.params._asdict().items():
+            pd = m.params._asdict()
+            pd = dict(list(pd.items())[:3] + [("wall_speed", m.params.wall_speed),
+                                              ("wall_temperature", m.params.wall_temperature)] + list(pd.items())[3:])
+            for k, v in pd.items():
                 v = np.asarray(v, dtype=float)
                 if v.ndim == 0:
                     r[k] = float(v)
@@ -650,41 +592,23 @@ def compare_with_theory(m: Measurement, *, rule="default") -> TheoryComparison:
     """The theory at the measured shear rate of each member (docs/theory.md §9.3.6), and the error of
     DSMC − theory.
 
-    The theory (``jaxcouette.solve_gas``; ``solve_impurity`` per impurity species, with the run's
-    α, α12, μ, ω and model) is evaluated at the measured a *and at every jackknife replicate's a*,
-    so ``difference_err`` is the correlation-aware error of θ − θ_th(a) from the pseudo-values of
-    the replicates θ_b − θ_th(a_b): it contains the uncertainty of a and its correlation with θ.
-    Points below the critical a_c of the theory are NaN."""
-    import jax.numpy as jnp
+    The theory (:func:`jaxcouette.theory_at` at the run's :attr:`Measurement.systems`: α, model,
+    and per tracer species α12, μ, ω) is evaluated at the measured a *and at every jackknife
+    replicate's a*, so ``difference_err`` is the correlation-aware error of θ − θ_th(a) from the
+    pseudo-values of the replicates θ_b − θ_th(a_b): it contains the uncertainty of a and its
+    correlation with θ. Points below the critical a_c of the theory are NaN."""
+    from ..theory import theory_at
 
-    from ..gas import solve_gas
-    from ..impurity import solve_impurity
-
-    if m.scene is not None and m.scene.scalar_tracer:  # work with the species axis, drop it at the end
-        m1 = _with_species_axis(m)
-        c = compare_with_theory(dataclasses.replace(m1, scene=dataclasses.replace(m.scene, scalar_tracer=False)),
-                                rule=rule)
-        sq = lambda d: {k: (v[..., 0] if k in IMPURITY_FIELDS else v) for k, v in d.items()}  # noqa: E731
-        return TheoryComparison(sq(c.measured), sq(c.theory), sq(c.difference_err))
     lead = len(m.ensemble_shape)
-    model = m.scene.model
     reps = m.replicates
     a_all = np.concatenate([np.asarray(m.a)[..., None], np.moveaxis(reps["a"], lead, -1)], axis=-1)
-    alpha = np.asarray(m.params.alpha)[..., None]
-    g = solve_gas(jnp.asarray(a_all), alpha=jnp.asarray(alpha), model=model, rule=rule, errors="nan")
-    th = {"gamma": np.asarray(g.gamma), **{k: np.asarray(getattr(g, k)) for k in GAS_FIELDS[2:]}}
-    T = np.shape(m.chi)[-1]
-    if T:
-        p = m.params
-        exp = lambda x: jnp.asarray(np.asarray(x)[..., None, :])  # noqa: E731  (ens, 1, T)
-        imp = solve_impurity(jnp.asarray(a_all)[..., None], alpha=jnp.asarray(alpha)[..., None],
-                             alpha12=exp(p.alpha12), mass_ratio=exp(p.mass_ratio),
-                             size_ratio=exp(p.size_ratio), model=model, rule=rule, errors="nan")
-        th.update({k: np.asarray(getattr(imp, k)) for k in IMPURITY_FIELDS})
+    th = theory_at(a_all, system=m.systems if lead else m.system, rule=rule).fields()
+    keys = GAS_FIELDS[1:] + (IMPURITY_FIELDS if m.scene.n_impurities else ())
+    species = bool(m.scene.n_impurities) and not m.scene.scalar_tracer
     measured, theory, err = {}, {}, {}
-    for k, v in th.items():
-        v = np.asarray(v, dtype=float)
-        if k in IMPURITY_FIELDS:  # (..., B+1, T): replicate axis before the species axis
+    for k in keys:
+        v = np.asarray(th[k], dtype=float)
+        if k in IMPURITY_FIELDS and species:  # (..., B+1, T): replicate axis before the species axis
             full, rep = v[..., 0, :], np.moveaxis(v[..., 1:, :], -2, lead)
         else:
             full, rep = v[..., 0], np.moveaxis(v[..., 1:], -1, lead)
@@ -693,91 +617,3 @@ def compare_with_theory(m: Measurement, *, rule="default") -> TheoryComparison:
         z = _pseudo(measured[k] - full, resid, lead)
         err[k] = np.sqrt(_series_covariance(z, z, lead))
     return TheoryComparison(measured, theory, err)
-
-
-def _with_species_axis(m: Measurement) -> Measurement:
-    """``m`` with the trailing species axis of the impurity fields restored (a scalar tracer)."""
-    vals = {k: np.asarray(getattr(m, k))[..., None] for k in _SPECIES_VALUES}
-    reps = dict(m.replicates)
-    for k in IMPURITY_FIELDS:
-        reps[k] = np.asarray(reps[k])[..., None]
-    return dataclasses.replace(m, replicates=reps, **vals)
-
-
-def fit_data(measurements, *, tracer=None, observables=None):
-    r"""DSMC Couette measurement(s) as one :class:`jaxcouette.fit.FitData` (built with its public
-    constructor): the measured a, γ, χ with their errors and the a–γ, a–χ, γ–χ covariances of
-    every member of every measurement, flattened.
-
-    Args:
-        measurements: a :class:`Measurement` or a list of them (walls, not Lees–Edwards: a USF box
-            has no γ to fit). They must all be the same physical system (:attr:`Measurement.system`:
-            α, model, and the chosen tracer's μ, ω, α12; with ``observables=("gamma",)`` only the
-            gas): otherwise ValueError naming what differs.
-        tracer: the tracer species, by index or by mass ratio (needed when a run has several).
-        observables: subset of ``("gamma", "chi")`` (default: both when the runs have a tracer).
-
-    Returns:
-        FitData with ``mass_ratio``, ``size_ratio`` of the tracer (α, α12 and the model that
-        ``fit_restitution`` needs for what is not fitted are ``Measurement.system``'s).
-    """
-    from ..fit import FitData
-
-    items = list(measurements) if isinstance(measurements, (list, tuple)) else [measurements]
-    if not items:
-        raise ValueError("measurements is empty: pass one DSMC Measurement or a list of them")
-    for i, m in enumerate(items):
-        if not isinstance(m, Measurement) or m.scene is None:
-            raise ValueError(f"measurements[{i}] is not a dsmc.Measurement (got {type(m).__name__})")
-        if m.scene.lees_edwards:
-            raise ValueError(f"measurements[{i}] is a Lees–Edwards (USF) run: only Couette runs have a γ(a) to fit")
-    has_tracer = all(m.scene.n_impurities for m in items)
-    keep = (("gamma", "chi") if has_tracer else ("gamma",)) if observables is None else tuple(observables)
-    for o in keep:
-        if o not in ("gamma", "chi"):
-            raise ValueError(f"observables must be a subset of ('gamma', 'chi'), got {o!r}")
-    if not keep:
-        raise ValueError("observables: nothing to fit (give 'gamma' and/or 'chi')")
-    if "chi" in keep and not has_tracer:
-        raise ValueError("observables: 'chi' needs tracer species in every measurement")
-    # one system per member, the chosen tracer selected; all must agree
-    systems, cols = [], {k: [] for k in ("a", "a_err", "gamma", "gamma_err", "chi", "chi_err",
-                                         "cov_a_gamma", "cov_a_chi", "cov_gamma_chi")}
-    for i, m in enumerate(items):
-        sysm = m.systems
-        j = None
-        if "chi" in keep:
-            T = sysm[0].n_tracers
-            if tracer is None and T > 1:
-                raise ValueError(f"measurements[{i}] has {T} tracer species (mass ratios "
-                                 f"{[t.mass_ratio for t in sysm[0].tracers]}): pass tracer=<index or mass ratio>")
-            j = sysm[0].tracer_index(0 if tracer is None else tracer)
-            systems += [(f"measurements[{i}]" + (f" member {e}" if m.ensemble_shape else ""),
-                         s.select(j)) for e, s in enumerate(sysm)]
-        else:
-            systems += [(f"measurements[{i}]" + (f" member {e}" if m.ensemble_shape else ""), s.gas())
-                        for e, s in enumerate(sysm)]
-        mm = m if not m.scene.scalar_tracer else _with_species_axis(m)
-        flat = lambda v: np.asarray(v, dtype=float).reshape(-1)  # noqa: E731
-        cols["a"].append(flat(mm.a))
-        cols["a_err"].append(flat(mm.a_err))
-        if "gamma" in keep:
-            for k in ("gamma", "gamma_err", "cov_a_gamma"):
-                cols[k].append(flat(getattr(mm, k)))
-        if "chi" in keep:
-            for k in ("chi", "chi_err", "cov_a_chi"):
-                cols[k].append(flat(np.asarray(getattr(mm, k))[..., j]))
-            if "gamma" in keep:
-                cols["cov_gamma_chi"].append(flat(np.asarray(mm.cov_gamma_chi)[..., j]))
-    name0, s0 = systems[0]
-    for name, s in systems[1:]:
-        diff = s.differences(s0)  # values: (this one vs the first)
-        if diff:
-            raise ValueError(f"{name} is another physical system than {name0} ({'; '.join(diff)}): "
-                             "fit measurements of one system together")
-    out = {k: (np.concatenate(v) if v else None) for k, v in cols.items()}
-    t = s0.tracers[0] if "chi" in keep else None
-    return FitData(a=out["a"], a_err=out["a_err"], gamma=out["gamma"], gamma_err=out["gamma_err"],
-                   chi=out["chi"], chi_err=out["chi_err"], cov_a_gamma=out["cov_a_gamma"],
-                   cov_a_chi=out["cov_a_chi"], cov_gamma_chi=out["cov_gamma_chi"],
-                   mass_ratio=None if t is None else t.mass_ratio, size_ratio=None if t is None else t.size_ratio)

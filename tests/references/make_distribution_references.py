@@ -6,9 +6,9 @@ on one core) or ``... --check`` (recomputes and compares with the ``REF`` stored
 value to 1e-12 relative, γ to 1e-13; exit status 1 otherwise).
 
 States (α = 0.5): "gk" a = 1.0614 (z = (1−α)/2 = 0.25, the B2-like state of docs/theory.md §9.5),
-"viscosity" a = 1.5 (z = (5/6)(1−α)); γ(a) from :func:`jaxcouette.reference.gamma_mp` (30-digit mpmath
+"viscosity" a = 1.5 (z = (5/6)(1−α)); γ(a) from ``reference.gamma_mp`` (tests/references/reference.py) (30-digit mpmath
 quadrature of the F functions, secant on the trace condition, started from the SciPy root
-:func:`jaxcouette.reference.gamma_sp`). At the plane of extremal temperature (ŝ = 0), with
+``reference.gamma_sp`` (tests/references/reference.py)). At the plane of extremal temperature (ŝ = 0), with
 r(w) = (2/z)(e^{zw/2} − 1), σ(w) = (2/z)(1 − e^{−zw/2}), ψ = γσ², D = 1 − γr²c_y² (docs/distribution.md §1):
 
 * **φ_y**: ``mpmath.quad`` at 25 digits of
@@ -31,7 +31,7 @@ r(w) = (2/z)(e^{zw/2} − 1), σ(w) = (2/z)(1 − e^{−zw/2}), ψ = γσ², D =
   normal density of η_y; outer over w with e^{−w}, split at the support edge w_e where
   (a/γ^{1/2}) B(zw/2) = |c|, B(x) = x/(eˣ − 1) (brentq), at which the inner integrand's support ends.
 
-Nothing here calls jaxcouette's distribution code; only γ comes from :mod:`jaxcouette.reference`.
+Nothing here calls jaxcouette's distribution code; only γ comes from tests/references/reference.py.
 """
 import math
 import pathlib
@@ -44,7 +44,7 @@ import scipy.integrate as si
 import scipy.optimize as so
 import scipy.special as ss
 
-from jaxcouette import reference as ref
+import reference as ref  # tests/references/reference.py (this directory)
 
 ALPHA = 0.5
 STATES = {"gk": 1.0614, "viscosity": 1.5}
