@@ -363,7 +363,7 @@ def plot_joint(m, path, *, title, a=None, model=None):
                          extend="both")
         cs = ax.contour(cx, cy, np.log10(th.T), levels=np.log10(levels), colors="k", linewidths=0.9,
                         linestyles="solid")
-        ax.clabel(cs, fmt=lambda v: f"{10 ** v:.0e}", fontsize=6)
+        ax.clabel(cs, cs.levels[::2], fmt=lambda v: f"{10 ** v:.0e}", fontsize=6)
         ax.set_aspect("equal")
         ax.set_xlabel(r"$c_x$")
         ax.set_ylabel(r"$c_y$")
@@ -372,7 +372,9 @@ def plot_joint(m, path, *, title, a=None, model=None):
                  r"$10^{-4}$…$0.15$ logarithmic)", fontsize=9)
     fig.subplots_adjust(left=0.06, right=0.9, top=0.84, bottom=0.1, wspace=0.25)
     cb = fig.colorbar(cf, cax=fig.add_axes((0.92, 0.15, 0.012, 0.65)))
-    cb.set_label(r"$\log_{10}\varphi_{xy}$")
+    cb.set_ticks([-4, -3, -2, -1])
+    cb.set_ticklabels([r"$10^{-4}$", r"$10^{-3}$", r"$10^{-2}$", r"$10^{-1}$"])
+    cb.set_label(r"$\varphi_{xy}(c_x, c_y)$ (DSMC)")
     fig.savefig(path, dpi=110)
     return path
 
