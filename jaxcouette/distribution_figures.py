@@ -198,16 +198,27 @@ def _flatness(edges, dens):
     return float(m4 / m2 ** 2)
 
 
+def _second_moment(edges, dens):
+    """⟨c²⟩ of a (bin-averaged) density over its range (midpoint rule per bin): for c = V/(T/m)^{1/2}
+    the normal stress P_kk/(n T) of the species."""
+    c = 0.5 * (edges[1:] + edges[:-1])
+    w = dens * np.diff(edges)
+    return float(np.sum(w * c ** 2) / np.sum(w))
+
+
 def distribution_numbers(m, *, species=None, components=("x", "y"), a=None, model=None, cmax=CMAX) -> dict:
     """The comparison in numbers, per species and component: χ²/dof (|c| <= cmax), DSMC/theory at
     |c| = 2, 3, 4, and the flatness ⟨c⁴⟩/⟨c²⟩² of the DSMC histogram and of the theory (3 for a
-    Gaussian) over the histogram range. Returns ``{"<species>.c_<k>": {...}}``."""
+    Gaussian) and the second moment ⟨c²⟩ (P_kk/nT) of both over the histogram range. Returns
+    ``{"<species>.c_<k>": {...}}``."""
     out = {}
     for sp in species or list(m.velocity_histograms):
         for k in components:
             h = compare_histogram(m, sp, k, a=a, model=model, cmax=cmax)
             out[f"{sp}.c_{k}"] = dict(chi2=h.chi2, dof=h.dof, chi2_dof=h.chi2_dof,
                                       ratio_2=h.ratio_at(2.0), ratio_3=h.ratio_at(3.0), ratio_4=h.ratio_at(4.0),
+                                      second_moment_dsmc=_second_moment(h.edges, h.density),
+                                      second_moment_theory=_second_moment(h.edges, h.theory),
                                       flatness_dsmc=_flatness(h.edges, h.density),
                                       flatness_theory=_flatness(h.edges, h.theory))
     return out
@@ -280,7 +291,11 @@ def _state_label(m, what):
 
 
 def _marginal_panel(ax, axp, h: HistogramComparison, smooth_c, smooth_phi, title, *, show_gauss=True,
-                    dsmc_label="DSMC", show_chi2=True):
+                    dsmc_label="DSMC", show_chi2=True, lower="pulls"):
+    """One marginal (log scale, DSMC points with errors, the theory's curve) and below it the pulls
+    (``lower="pulls"``: (DSMC − theory)/error, ±2 shaded) or (``"ratio"``, for a comparison the
+    theory is not meant to pass: hard spheres against the kinetic model) DSMC/theory on a log scale
+    with the flatness ⟨c⁴⟩/⟨c²⟩² of both instead of χ²."""
     centre = 0.5 * (h.edges[1:] + h.edges[:-1])
     inr = np.abs(centre) <= PLOT_CMAX
     ok = inr & (h.density > 0)
@@ -294,11 +309,34 @@ def _marginal_panel(ax, axp, h: HistogramComparison, smooth_c, smooth_phi, title
     ax.set_xlim(-PLOT_CMAX, PLOT_CMAX)
     ax.set_ylim(max(1e-7, 0.3 * np.min(h.density[ok])) if ok.any() else 1e-7, 1.0)
     ax.set_title(title, fontsize=10)
-    if show_chi2:
+    if show_chi2 and lower == "pulls":
         ax.text(0.03, 0.95, rf"$\chi^2/{{\rm dof}} = {h.chi2:.1f}/{h.dof}$" + "\n" + rf"$|c|\leq{h.cmax:g}$",
                 transform=ax.transAxes, va="top", fontsize=8)
+    elif show_chi2:
+        ax.text(0.03, 0.95, "DSMC / theory:\n"
+                f"$\\langle c^2\\rangle$ {_second_moment(h.edges, h.density):.3f} / "
+                f"{_second_moment(h.edges, h.theory):.3f}\n"
+                "$\\langle c^4\\rangle/\\langle c^2\\rangle^2$ "
+                f"{_flatness(h.edges, h.density):.2f} / {_flatness(h.edges, h.theory):.2f}",
+                transform=ax.transAxes, va="top", fontsize=7.5,
+                bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5))
     ax.grid(alpha=0.3)
     ax.tick_params(labelbottom=False)
+    if lower == "ratio":
+        okr = ok & (h.theory > 0)
+        r = h.density[okr] / h.theory[okr]
+        axp.errorbar(centre[okr], r, yerr=h.err[okr] / h.theory[okr], fmt="o", ms=2.5, color="tab:red", lw=0.8,
+                     capsize=1)
+        axp.axhline(1, color="k", lw=0.8)
+        axp.set_yscale("log")
+        axp.set_ylim(0.03, 30)
+        axp.set_yticks([0.1, 0.3, 1, 3, 10])
+        axp.set_yticklabels(["0.1", "0.3", "1", "3", "10"])
+        axp.minorticks_off()
+        axp.set_xlim(-PLOT_CMAX, PLOT_CMAX)
+        axp.set_ylabel("DSMC/theory", fontsize=8)
+        axp.grid(alpha=0.3)
+        return
     p = np.where(inr & np.isfinite(h.pulls), h.pulls, np.nan)
     axp.axhspan(-2, 2, color="0.9")
     axp.bar(centre, p, width=np.diff(h.edges), color=np.where(np.abs(centre) <= h.cmax, "tab:red", "0.6"))
@@ -318,9 +356,10 @@ def _smooth(m, species, component, a, model, n=161):
     return c, phi
 
 
-def plot_marginals(m, path, *, title, a=None, model=None, dsmc_label="DSMC"):
-    """c_x and c_y marginals (rows; log scale to |c| = 5, pull panels below) of every species
-    (columns) of a single-run measurement against the theory at ``a`` (default: measured)."""
+def plot_marginals(m, path, *, title, a=None, model=None, dsmc_label="DSMC", lower="pulls"):
+    """c_x and c_y marginals (rows; log scale to |c| = 5, pull panels below — or with
+    ``lower="ratio"`` DSMC/theory, see :func:`_marginal_panel`) of every species (columns) of a
+    single-run measurement against the theory at ``a`` (default: measured)."""
     a = float(m.a) if a is None else float(a)
     model = m.scene.model if model is None else model
     species = list(m.velocity_histograms)
@@ -331,7 +370,8 @@ def plot_marginals(m, path, *, title, a=None, model=None, dsmc_label="DSMC"):
             ax, axp = fig.add_subplot(gs[3 * r, j]), fig.add_subplot(gs[3 * r + 1, j])
             h = compare_histogram(m, sp, k, a=a, model=model)
             c, phi = _smooth(m, sp, k, a, model)
-            _marginal_panel(ax, axp, h, c, phi, f"{SPECIES_LABEL.get(sp, sp)}: $c_{k}$", dsmc_label=dsmc_label)
+            _marginal_panel(ax, axp, h, c, phi, f"{SPECIES_LABEL.get(sp, sp)}: $c_{k}$", dsmc_label=dsmc_label,
+                            lower=lower)
             if j == 0:
                 ax.set_ylabel(rf"$\varphi_{k}(c_{k})$")
             axp.set_xlabel(rf"$c_{k} = V_{k}/(T/m)^{{1/2}}$", fontsize=9)
@@ -379,9 +419,16 @@ def plot_joint(m, path, *, title, a=None, model=None):
     return path
 
 
-def plot_negative_gamma(runs, path, *, component="x"):
-    """γ < 0: the gas marginal ``component`` of channels of increasing width (one row each) against
-    the theory at each channel's a and its algebraic tail A/|c|³ (dashed); pulls below."""
+def plot_negative_gamma(runs, path, *, component="x", tail_cmax=100.0):
+    """γ < 0: the gas marginal ``component`` of channels of increasing width (one row each). Left:
+    DSMC against the theory at each channel's a (window average) on a log scale to |c| = 5, pulls
+    below. Right: the tail compensated by |c|³ on log–log axes, |c|³ φ (the mean of ±c) of the DSMC
+    (to the histogram's range) and of the theory at the centre plane (to |c| = ``tail_cmax``)
+    against its algebraic limit A = lim |c|³ φ (dashed, :func:`jaxcouette.distribution.negative_gamma_tails`):
+    where the c⁻³ tail sets in (|c| ≳ 20 at a ≈ 0.7) against what a histogram can reach; below it
+    DSMC/theory."""
+    import jaxcouette as jc
+
     from .distribution import negative_gamma_tails
     from .gas import solve_gas
 
@@ -395,24 +442,54 @@ def plot_negative_gamma(runs, path, *, component="x"):
         amp = float(getattr(tails, "A" + component))
         h = compare_histogram(m, "gas", component, a=a)
         c, phi = _smooth(m, "gas", component, a, model)
-        for j, side in enumerate(("lin", "tail")):
-            ax, axp = fig.add_subplot(gs[3 * i, j]), fig.add_subplot(gs[3 * i + 1, j])
-            mant, ex = f"{amp:.2e}".split("e")
-            _marginal_panel(ax, axp, h, c, phi, f"{label}: $a={a:.3f}$, $\\gamma={float(g.gamma):.4f}$, "
-                            f"$A_{component}={mant}\\times10^{{{int(ex)}}}$", show_chi2=side == "lin")
-            cc = np.linspace(2.5, PLOT_CMAX, 50)
-            ax.plot(cc, amp / cc ** 3, "--", color="tab:blue", lw=1.2, label=r"$A/|c|^3$")
-            ax.plot(-cc, amp / cc ** 3, "--", color="tab:blue", lw=1.2)
-            if side == "tail":
-                ax.set_xlim(2.0, PLOT_CMAX)
-                axp.set_xlim(2.0, PLOT_CMAX)
-                ax.set_ylim(1e-7, 1e-1)
-            if i == 0 and j == 0:
-                ax.legend(loc="lower center", fontsize=7)
-            if i == len(runs) - 1:
-                axp.set_xlabel(rf"$c_{component}$", fontsize=9)
+        mant, ex = f"{amp:.2e}".split("e")
+        head = f"{label}: $a={a:.3f}$, $\\gamma={float(g.gamma):.4f}$"
+        ax, axp = fig.add_subplot(gs[3 * i, 0]), fig.add_subplot(gs[3 * i + 1, 0])
+        _marginal_panel(ax, axp, h, c, phi, head)
+        if i == 0:
+            ax.legend(loc="lower center", fontsize=7)
+        # the compensated tail
+        ax, axr = fig.add_subplot(gs[3 * i, 1]), fig.add_subplot(gs[3 * i + 1, 1])
+        ctr = 0.5 * (h.edges[1:] + h.edges[:-1])
+        pos = ctr > 1.5
+        neg = np.searchsorted(ctr, -ctr[pos])  # the mirror bins (symmetric edges)
+        d = 0.5 * (h.density[pos] + h.density[neg])
+        e = 0.5 * np.hypot(h.err[pos], h.err[neg])
+        th = 0.5 * (h.theory[pos] + h.theory[neg])
+        cc = ctr[pos]
+        ok = d > 0
+        ax.errorbar(cc[ok], cc[ok] ** 3 * d[ok], yerr=cc[ok] ** 3 * e[ok], fmt="o", ms=3, color="tab:red", lw=0.8,
+                    capsize=1.5, label="DSMC (mean of $\\pm c$)", zorder=3)
+        ct = np.geomspace(1.5, tail_cmax, 120)
+        pt = np.asarray(jc.velocity_marginal(ct, component=component, a=a, alpha=al, model=model))
+        ax.plot(ct, ct ** 3 * pt, "-", color="k", lw=1.3, label="theory (centre plane)")
+        ax.plot(ct, ct ** 3 * np.exp(-ct ** 2 / 2) / math.sqrt(2 * math.pi), ":", color="gray", lw=1,
+                label="unit Gaussian")
+        ax.axhline(amp, ls="--", color="tab:blue", lw=1.2, label=f"$A_{component}={mant}\\times10^{{{int(ex)}}}$")
+        ax.axvspan(float(h.edges[-1]), tail_cmax, color="0.95", zorder=0)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(1.5, tail_cmax)
+        ax.set_ylim(0.3 * amp, 1.0)
+        ax.set_ylabel(rf"$|c_{component}|^3\,\varphi_{component}$", fontsize=9)
+        ax.set_title(head + r": the tail $|c|^3\varphi\to A$", fontsize=10)
+        ax.tick_params(labelbottom=False)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="lower left", fontsize=7)
+        okr = ok & (th > 0)
+        axr.errorbar(cc[okr], d[okr] / th[okr], yerr=e[okr] / th[okr], fmt="o", ms=2.5, color="tab:red", lw=0.8,
+                     capsize=1)
+        axr.axhline(1, color="k", lw=0.8)
+        axr.set_xscale("log")
+        axr.set_xlim(1.5, tail_cmax)
+        axr.set_ylim(0.5, 1.5)
+        axr.set_ylabel("DSMC/theory", fontsize=8)
+        axr.grid(alpha=0.3, which="both")
+        if i == len(runs) - 1:
+            axp.set_xlabel(rf"$c_{component}$", fontsize=9)
+            axr.set_xlabel(rf"$|c_{component}|$ (shaded: beyond the histogram)", fontsize=9)
     fig.suptitle(r"$\gamma<0$ ($a<a_{\rm th}$): gas $c_" + component + r"$ marginal in channels of increasing "
-                 r"width against the theory and its $c^{-3}$ tail (left: $|c|\leq5$, right: the tail)", fontsize=10)
+                 r"width against the theory (left) and its $|c|^{-3}$ tail (right)", fontsize=10)
     H = 3.6 * len(runs)
     fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.75 / H, bottom=0.45 / H)
     fig.savefig(path, dpi=110)
@@ -482,6 +559,7 @@ def make_distributions(out, *, particles=20_000, steps=10_000, key=0, cells=50, 
         seconds["hard_spheres"] = time.perf_counter() - t
         _log(progress, f"[distributions]   a = {float(mh.a):.4f} (gk reduction) ({seconds['hard_spheres']:.0f} s)")
         written.append(plot_marginals(mh, out / "distributions_hard_spheres.png", dsmc_label="hard-sphere DSMC",
+                                      lower="ratio",
                                       title=_state_label(mh, "inelastic hard spheres (DSMC)")
                                       + "; kinetic-model theory at the same a"))
         rows += _rows("hard_spheres", mh)

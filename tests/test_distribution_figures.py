@@ -69,8 +69,8 @@ def _fake_measurement(edges, dens, err, a=0.0, alpha=1.0):
 
 
 def test_compare_histogram_and_numbers():
-    """Exact Gaussian bins: χ² = 0, DSMC/theory = 1 at |c| = 2, 3, 4, flatness of the theory and of
-    the histogram equal (3 less the binning's Sheppard term, here within 2 %); a histogram
+    """Exact Gaussian bins: χ² = 0, DSMC/theory = 1 at |c| = 2, 3, 4, flatness and second moment of
+    the theory and of the histogram equal (3 and 1 up to the binning's Sheppard term, here within 2 %); a histogram
     displaced by k errors in every bin with |c| <= 4 has χ² = k² per bin; bins without counts
     (error 0) leave the χ²; the impurity (μ = 1 at α = 1, a = 0) is the same Maxwellian."""
     e = np.linspace(-6, 6, 61)
@@ -84,6 +84,8 @@ def test_compare_histogram_and_numbers():
     for key in ("gas.c_x", "impurity0.c_x"):
         assert abs(num[key]["flatness_dsmc"] - num[key]["flatness_theory"]) < 1e-8
         assert abs(num[key]["flatness_theory"] - 3) < 0.06
+        assert num[key]["second_moment_dsmc"] == pytest.approx(num[key]["second_moment_theory"], abs=1e-10)
+        assert abs(num[key]["second_moment_theory"] - 1) < 0.01  # Sheppard: + Δc²/12 = 0.0033
     m2 = _fake_measurement(e, ref + 2 * err, err)
     h2 = D.compare_histogram(m2, "gas", "x")
     assert h2.chi2 == pytest.approx(4.0 * 40, rel=1e-6) and h2.chi2_dof == pytest.approx(4.0, rel=1e-6)
