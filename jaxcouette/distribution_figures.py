@@ -475,7 +475,7 @@ def plot_negative_gamma(runs, path, *, component="x", tail_cmax=100.0):
         ax.set_title(head + r": the tail $|c|^3\varphi\to A$", fontsize=10)
         ax.tick_params(labelbottom=False)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(loc="lower left", fontsize=7)
+        ax.legend(loc="upper right", fontsize=7)
         okr = ok & (th > 0)
         axr.errorbar(cc[okr], d[okr] / th[okr], yerr=e[okr] / th[okr], fmt="o", ms=2.5, color="tab:red", lw=0.8,
                      capsize=1)
