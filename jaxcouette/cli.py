@@ -15,6 +15,8 @@ Subcommands::
     jaxcouette system --alpha 0.5 --model viscosity --mass-ratio 2 --out s.json   # a System as JSON
     jaxcouette sweep impurity --system s.json       # ... and every physics subcommand takes --system FILE
     jaxcouette warmup                                               # compile the solve/fit programs once per machine
+    jaxcouette distributions --out DIR [--particles 20000] [--no-hard-spheres] [--no-negative-gamma]
+                                                          # DSMC velocity histograms vs the exact distribution
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -446,6 +448,21 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_distributions(args):
+    from . import distribution_figures as D
+
+    if min(args.steps, args.neg_steps, args.usf_steps) < 400:
+        raise CLIError("--steps, --usf-steps and --neg-steps must be >= 400")
+    paths = D.make_distributions(args.out, particles=args.particles, steps=args.steps, key=args.key,
+                                 cells=args.cells, usf_particles=args.usf_particles, usf_steps=args.usf_steps,
+                                 hard_spheres=not args.no_hard_spheres,
+                                 hs_particles=args.hs_particles, negative_gamma=not args.no_negative_gamma,
+                                 neg_particles=args.neg_particles, neg_steps=args.neg_steps,
+                                 progress=True)
+    for p in paths:
+        print(f"wrote {p}")
+
+
 def cmd_system(args):
     """Write a System (``System.to_dict``'s JSON) for ``--system`` of the other subcommands."""
     from .system import System
@@ -616,6 +633,29 @@ def build_parser():
     _add_system_flag(c)
     c.set_defaults(func=cmd_compare)
 
+    d = sub.add_parser("distributions", help="velocity distributions: DSMC histograms vs the exact distribution",
+                       description="Velocity histograms of DSMC runs against the exact distribution of the bulk "
+                                   "solution at the measured a (alpha = alpha12 = 0.5): the kinetic model's gas and "
+                                   "tracers (mu = 2, 0.5) at run B2 and in the uniform shear flow at a_th (c_x, c_y "
+                                   "marginals with pulls, the joint (c_x, c_y) density), inelastic hard spheres against the model's distribution, and "
+                                   "the gamma < 0 branch in channels of increasing width against the c^-3 tail. PNG + "
+                                   "CSV + JSON in --out.")
+    d.add_argument("--out", required=True, help="output directory")
+    d.add_argument("--particles", type=_positive_int, default=20_000, help="particles per species (kinetic model)")
+    d.add_argument("--steps", type=_positive_int, default=10_000, help="steps of the B2 runs (3/8 transient)")
+    d.add_argument("--cells", type=_positive_int, default=50, help="cells of the B2 runs (5 per unit length below)")
+    d.add_argument("--key", type=int, default=0, help="random seed")
+    d.add_argument("--usf-particles", type=_positive_int, default=10_000,
+                   help="particles per species of the uniform-shear-flow run")
+    d.add_argument("--usf-steps", type=_positive_int, default=16_000, help="steps of the uniform-shear-flow run")
+    d.add_argument("--hs-particles", type=_positive_int, default=10_000,
+                   help="hard-sphere particles per species")
+    d.add_argument("--neg-particles", type=_positive_int, default=10_000, help="gas particles of the gamma < 0 channels")
+    d.add_argument("--neg-steps", type=_positive_int, default=20_000, help="steps of the gamma < 0 channels")
+    d.add_argument("--no-hard-spheres", action="store_true", help="skip the hard-sphere run")
+    d.add_argument("--no-negative-gamma", action="store_true", help="skip the gamma < 0 channels")
+    d.set_defaults(func=cmd_distributions)
+
     y = sub.add_parser("system", help="write a physical system as JSON (for --system FILE)",
                        description="The physical system (gas alpha or z, model; tracer species mu, omega, alpha12) "
                                    "as System.to_dict's JSON, for --system FILE of sweep, simulate, compare, "
@@ -650,8 +690,8 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare, system, warmup); see "
-                           "'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, distributions, system, warmup); "
+                           "see 'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)

@@ -39,7 +39,7 @@ from ..metadata import run_metadata
 from . import checkpoint as _ckpt
 from .compiles import CompileCounter
 from .devices import device_params, mesh, resolve_devices, spans_processes, to_global, to_host
-from .histograms import histogram_counts
+from .histograms import carry_frame, histogram_counts
 from .params import Params, check_params
 from .results import SimulationResult
 from .scene import Scene
@@ -87,7 +87,7 @@ def _member_chunk(scene, budgets, state, acc, params, n_groups, group_len, sampl
         pre = st
         st, tables, sums, cnt = step(st, tables, True)
         if scene.velocity_histograms is not None:  # opt-in: off, the program is unchanged
-            sums = tuple(sums[:S]) + histogram_counts(scene, params, pre) + tuple(sums[S:])
+            sums = tuple(sums[:S]) + histogram_counts(scene, params, pre, acc[S:2 * S]) + tuple(sums[S:])
         # the HCS observables are added inside the select, where XLA fuses the addition with
         # their last product (one rounding) as the HCS program before the one driver did: the same bits
         acc = tuple(a + jnp.where(sample, s, 0.0) if j < n_cell else jnp.where(sample, a + s, a)
@@ -299,7 +299,7 @@ def _execute(run: _ckpt.Progress, *, devices, progress, checkpoint, interval, t_
             label = f"block {b + 1}/{plan.blocks}"
             if (run.position - plan.transient) % plan.block_len == 0:
                 run.blocks_done.append(tuple(to_host(a, E) for a in run.acc))
-                run.acc = zeros_acc(scene, E)
+                run.acc = carry_frame(scene, zeros_acc(scene, E), run.blocks_done[-1])  # histogram frame
         report(label, force=run.position == plan.steps)
         if (checkpoint is not None and run.position < plan.steps
                 and interval.due(run.position - last_ckpt_pos, time.perf_counter() - last_ckpt)):

@@ -444,10 +444,10 @@ def accumulators(scene) -> Tuple[Tuple[str, Tuple[int, int]], ...]:
     """What a sampling step adds to the block sums, in the loop's order: ``(name, (rows, cols))``
     per accumulator — the cell sums of every species (``scene.species`` names, (cells, columns)),
     then (opt-in) the velocity-histogram counts of every species (``hist_<species>``,
-    (1, width)), then for an HCS scene its observables (``hcs``, (1, len(hcs_columns)))."""
+    (1, width): counts, then the ``"run"`` frame sums), then for an HCS scene its observables (``hcs``, (1, len(hcs_columns)))."""
     out = [(name, (scene.ncells, len(scene.sample_columns))) for name in scene.species]
     if scene.velocity_histograms is not None:
-        out += [(f"hist_{name}", (1, scene.velocity_histograms.width)) for name in scene.species]
+        out += [(f"hist_{name}", (1, scene.velocity_histograms.vector_width(scene.ncells))) for name in scene.species]
     if scene.hcs:
         out.append(("hcs", (1, len(hcs_columns(scene)))))
     return tuple(out)
