@@ -1,0 +1,338 @@
+r"""The result of a kinetic solve (:class:`KineticResult`): bulk fields with the names of
+:class:`jaxcouette.dsmc.Measurement`, profiles across the channel, velocity distributions at any
+plane, the system and the settings; CSV/JSON output with :func:`jaxcouette.metadata.run_metadata`.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import pathlib
+from typing import Any
+
+import numpy as np
+
+from ..metadata import jsonable, run_metadata
+from .reduce import GAS_FIELDS, IMPURITY_FIELDS
+
+__all__ = ["KineticResult", "PROFILE_COLUMNS", "TRACER_PROFILE_COLUMNS"]
+
+#: gas profile columns (per cell): y, s and the moments (pressure tensor and heat flux with m2 = 1)
+PROFILE_COLUMNS = ("y", "s", "n", "ux", "uy", "T", "Pxx", "Pyy", "Pzz", "Pxy", "qx", "qy")
+#: tracer profile columns, per species (density relative to the species' mean density)
+TRACER_PROFILE_COLUMNS = ("n1", "ux1", "uy1", "T1", "Pxx1", "Pyy1", "Pzz1", "Pxy1", "qx1", "qy1", "chi_local")
+_CHECKS = ("p_spread", "du_max", "n_ratio_spread", "chi_spread")
+_MOMENTS = ("n", "ux", "uy", "T", "Pxx", "Pyy", "Pzz", "Pxy", "qx", "qy")
+
+
+def _field_names():
+    return tuple(f for k in GAS_FIELDS + IMPURITY_FIELDS for f in (k, k + "_err"))
+
+
+@dataclasses.dataclass(frozen=True)
+class KineticResult:
+    r"""Steady state of the kinetic model in the channel (one entry per ensemble member).
+
+    Bulk fields (docs/theory.md §9.3 reduction, exactly the DSMC's): gas ``a, gamma, eta, N, M,
+    Pyy, kappa, phi``; tracers ``chi, eta1, N1, M1, Pyy1, kappa1, phi1`` (member shape + (species,);
+    no species axis for a tracer given as a number; species axis of length 0 without tracers).
+    ``<name>_err``: **discretisation-error estimate** from the grid study (the same solve on a
+    grid coarser by ``discretisation.refine``, Richardson for second order; NaN when the solve
+    was made with ``error_estimate=False``) — not a statistical error: the solution has no noise.
+    Checks as the DSMC's: ``p_spread``, ``du_max``, ``n_ratio_spread``, ``chi_spread``.
+
+    ``profiles``: per cell (last axis) the gas columns :data:`PROFILE_COLUMNS` and the tracer
+    columns :data:`TRACER_PROFILE_COLUMNS` (species axis before the cells); ``system``
+    (:class:`~jaxcouette.system.System`); ``discretisation``; ``walls``, ``length``, ``design``
+    (velocity-grid ranges) per member; ``info`` (iterations, residuals, seconds); the steady states
+    and grids (for :meth:`distribution`, :meth:`marginal`).
+    """
+
+    fields: dict
+    profiles: dict
+    system: Any
+    discretisation: Any
+    ensemble: bool
+    walls: dict
+    length: Any
+    design: Any
+    info: dict
+    settings: dict
+    states: Any = None
+    grids: Any = None
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def build(sol, errs, system, phys, design, disc, ensemble, y, info, settings):
+        from .grid import velocity_grid  # noqa: F401  (grids are rebuilt from the design on demand)
+
+        scalar_tracer = system.scalar_tracer
+        f = {}
+        for k in GAS_FIELDS + IMPURITY_FIELDS + _CHECKS:
+            v = np.asarray(sol.fields[k], dtype=float) if k in sol.fields else np.zeros((phys.alpha.shape[0], 0))
+            f[k] = v
+            if k in GAS_FIELDS + IMPURITY_FIELDS:
+                e = np.asarray(errs[k], dtype=float) if (errs is not None and k in errs) else np.full(v.shape, np.nan)
+                f[k + "_err"] = e
+        if scalar_tracer:
+            for k in IMPURITY_FIELDS + _CHECKS[1:]:
+                f[k] = f[k][..., 0]
+                if k + "_err" in f:
+                    f[k + "_err"] = f[k + "_err"][..., 0]
+        g = sol.gas
+        prof = {"y": np.asarray(y), "s": np.asarray(_s_profiles(y, g))}
+        for k in _MOMENTS:
+            prof[k] = np.asarray(getattr(g, k))
+        if sol.tracers is not None:
+            t = sol.tracers
+            for k, col in zip(_MOMENTS, TRACER_PROFILE_COLUMNS[:-1]):
+                prof[col] = np.asarray(getattr(t, k))
+            prof["chi_local"] = prof["T1"] / prof["T"][:, None, :]
+        walls = {"u_lower": np.asarray(phys.u_walls)[:, 0], "u_upper": np.asarray(phys.u_walls)[:, 1],
+                 "T_lower": np.asarray(phys.T_walls)[:, 0], "T_upper": np.asarray(phys.T_walls)[:, 1]}
+        states = (np.asarray(sol.X), None if sol.X1 is None else np.asarray(sol.X1))
+        return KineticResult(fields=f, profiles=prof, system=system, discretisation=disc, ensemble=ensemble,
+                             walls=walls, length=np.asarray(phys.length), design=jsonable(design._asdict()),
+                             info=info, settings=settings, states=states,
+                             grids=(phys, design))
+
+    # ------------------------------------------------------------------ field access
+    def __getattr__(self, name):
+        f = object.__getattribute__(self, "fields")
+        if name in f:
+            v = f[name]
+            return v if object.__getattribute__(self, "ensemble") else v[0]
+        raise AttributeError(f"KineticResult has no field {name!r}")
+
+    @property
+    def field_names(self):
+        return _field_names() + _CHECKS
+
+    @property
+    def members(self) -> int:
+        return int(np.shape(self.fields["a"])[0])
+
+    def _member(self, member):
+        if self.ensemble:
+            if member is None:
+                raise ValueError(f"member: this result has {self.members} ensemble members; pass member=<index>")
+            m = int(member)
+            if not -self.members <= m < self.members:
+                raise ValueError(f"member index {member} out of range for {self.members} members")
+            return m % self.members
+        return 0
+
+    def profile(self, member=None) -> dict:
+        """The profile columns of one member (cells on the last axis)."""
+        i = self._member(member)
+        return {k: np.asarray(v)[i] for k, v in self.profiles.items()}
+
+    # ------------------------------------------------------------------ distributions
+    def _grid(self, species, i):
+        from .program import grids_of
+        import jax.numpy as jnp
+        import jax
+
+        phys, design = self.grids
+        p = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[i]), phys)
+        d = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[i]), design)
+        grids, masses = grids_of(d, p, self.discretisation)
+        return jax.tree_util.tree_map(lambda x: x[species], grids), float(masses[species])
+
+    def _species_index(self, species):
+        if species in (None, "gas", 0):
+            return 0
+        if isinstance(species, str):
+            raise ValueError(f"species must be 'gas', a tracer index or a tracer mass ratio, got {species!r}")
+        return 1 + self.system.tracer_index(species)
+
+    def distribution(self, y, *, species="gas", member=None) -> dict:
+        r"""The Chu-reduced distributions g = ∫f dv_z and h = ∫v_z² f dv_z at the plane ``y``
+        (linear interpolation between the two nearest cell centres), on the full velocity grid:
+        ``{"vx" (Nx,), "vy" (Ny,), "wx", "wy", "g" (Ny, Nx), "h", "n", "ux", "uy", "T", "mass", "y"}``
+        (n, u, T: moments of the interpolated g, h). ``species``: "gas", a tracer index or a tracer
+        mass ratio."""
+        from .operators import from_sigma, moments
+        import jax.numpy as jnp
+
+        i = self._member(member)
+        s = self._species_index(species)
+        L = float(np.asarray(self.length)[i])
+        yv = float(y)
+        if not -L / 2 <= yv <= L / 2:
+            raise ValueError(f"y must lie in [-L/2, L/2] = [{-L / 2:g}, {L / 2:g}], got {y!r}")
+        X = self.states[0][i] if s == 0 else self.states[1][i, s - 1]
+        grid, mass = self._grid(s, i)
+        yc = np.asarray(self.profiles["y"])[i]
+        K = yc.size
+        t = np.clip((yv - yc[0]) / (yc[1] - yc[0]), 0.0, K - 1.0)
+        c0 = int(min(np.floor(t), K - 2))
+        w1 = t - c0
+        Xp = np.asarray(X)
+
+        def at(q):  # (Ny, Nx) at cell c of component q, full v_y ascending
+            plus, minus = from_sigma(jnp.asarray(Xp[q]))
+            return np.concatenate([np.asarray(minus)[:, ::-1], np.asarray(plus)], axis=1)
+
+        g = (1 - w1) * at(0)[c0] + w1 * at(0)[c0 + 1]
+        h = (1 - w1) * at(1)[c0] + w1 * at(1)[c0 + 1]
+        vy = np.asarray(grid.vy)
+        wy = np.asarray(grid.wy)
+        full_vy = np.concatenate([-vy[::-1], vy])
+        full_wy = np.concatenate([wy[::-1], wy])
+        nh = vy.size
+        # moments of the interpolated plane (one cell, both halves in the upwind frame layout)
+        Xm = np.zeros((2, 2, 1, nh, g.shape[1]))
+        Xm[0, 0, 0], Xm[0, 1, 0] = g[nh:], g[:nh][::-1]
+        Xm[1, 0, 0], Xm[1, 1, 0] = h[nh:], h[:nh][::-1]
+        mo = moments(jnp.asarray(Xm), grid, mass)
+        return {"y": yv, "vx": np.asarray(grid.vx), "vy": full_vy, "wx": np.asarray(grid.wx), "wy": full_wy,
+                "g": g, "h": h, "n": float(mo.n[0]), "ux": float(mo.ux[0]), "uy": float(mo.uy[0]),
+                "T": float(mo.T[0]), "mass": mass}
+
+    def marginal(self, y, *, component="x", species="gas", member=None):
+        r"""The reduced velocity marginal at the plane ``y``: ``(c, φ)`` with c = (v_i − u_i)/(T/m)^{1/2}
+        at the grid nodes and φ(c) = (T/m)^{1/2} ∫ g dv_j / n (∫φ dc = 1) — what
+        :func:`jaxcouette.velocity_marginal` gives for the bulk theory (components "x" and "y";
+        the z-dependence is integrated out by the Chu reduction)."""
+        d = self.distribution(y, species=species, member=member)
+        th = np.sqrt(d["T"] / d["mass"])
+        if component == "x":
+            c = (d["vx"] - d["ux"]) / th
+            phi = th * (d["wy"] @ d["g"]) / d["n"]
+        elif component == "y":
+            c = (d["vy"] - d["uy"]) / th
+            phi = th * (d["g"] @ d["wx"]) / d["n"]
+        else:
+            raise ValueError(f"component must be 'x' or 'y' (the solver integrates v_z out), got {component!r}")
+        return c, phi
+
+    # ------------------------------------------------------------------ theory
+    def theory(self, member=None):
+        """The bulk theory (``System.theory``) at the solver's measured a: (GasSolution,
+        ImpuritySolution or None) — the comparison of docs/theory.md §9.3.6."""
+        i = self._member(member)
+        return self.system.theory(float(np.asarray(self.fields["a"])[i]))
+
+    # ------------------------------------------------------------------ output
+    def rows(self) -> list:
+        """Flat rows (one per member) for CSV/JSON: every bulk field (impurity fields suffixed by the
+        species index when there are several species), the walls and the length."""
+        out = []
+        S = self.system.n_tracers
+        for i in range(self.members):
+            r = {"length": float(np.asarray(self.length)[i])}
+            r.update({k: float(v[i]) for k, v in self.walls.items()})
+            for k in self.field_names:
+                v = np.asarray(self.fields[k], dtype=float)[i]
+                if v.ndim == 0:
+                    r[k] = float(v)
+                else:
+                    for j in range(v.shape[0]):
+                        r[k if S == 1 else f"{k}_{j}"] = float(v[j])
+            r["iterations"] = int(np.asarray(self.info["iterations"])[i])
+            out.append(r)
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-able: bulk fields, profiles, system, discretisation, walls, design, info, settings."""
+        return jsonable({"fields": self.fields, "profiles": self.profiles, "system": self.system.to_dict(),
+                         "discretisation": self.discretisation.to_dict(), "walls": self.walls,
+                         "length": self.length, "design": self.design, "info": self.info,
+                         "settings": self.settings, "ensemble": self.ensemble})
+
+    def save(self, prefix, *, distributions=()) -> list:
+        """Write ``<prefix>.json`` (everything of :meth:`to_dict` + :func:`~jaxcouette.metadata.run_metadata`),
+        ``<prefix>_bulk.csv`` (:meth:`rows`), ``<prefix>_profiles.csv`` (member, cell columns) and, for
+        every plane y in ``distributions``, ``<prefix>_distribution_y<y>.csv`` (gas and tracers of every
+        member: v_x, v_y, g, h). Returns the paths."""
+        prefix = pathlib.Path(prefix)
+        prefix.parent.mkdir(parents=True, exist_ok=True)
+        paths = []
+        meta = run_metadata(solver="jaxcouette.kinetic", system=self.system.to_dict(),
+                            discretisation=self.discretisation.to_dict(), walls=jsonable(self.walls),
+                            length=jsonable(self.length), **self.settings)
+        p = prefix.with_name(prefix.name + ".json")
+        p.write_text(json.dumps(dict(self.to_dict(), metadata=meta), indent=1))
+        paths.append(p)
+        rows = self.rows()
+        p = prefix.with_name(prefix.name + "_bulk.csv")
+        _write_csv(p, rows)
+        paths.append(p)
+        prows = []
+        S = self.system.n_tracers
+        for i in range(self.members):
+            pr = self.profile(i if self.ensemble else None)
+            for c in range(pr["y"].size):
+                r = {"member": i, "cell": c}
+                r.update({k: float(pr[k][c]) for k in PROFILE_COLUMNS})
+                for k in TRACER_PROFILE_COLUMNS:
+                    if k in pr:
+                        for j in range(S):
+                            r[k if S == 1 else f"{k}_{j}"] = float(pr[k][j, c])
+                prows.append(r)
+        p = prefix.with_name(prefix.name + "_profiles.csv")
+        _write_csv(p, prows)
+        paths.append(p)
+        for y in distributions:
+            drows = []
+            for i in range(self.members):
+                for s in ["gas"] + list(range(S)):
+                    d = self.distribution(y, species=s, member=i if self.ensemble else None)
+                    for a, vy in enumerate(d["vy"]):
+                        for b, vx in enumerate(d["vx"]):
+                            drows.append({"member": i, "species": s, "vx": float(vx), "vy": float(vy),
+                                          "g": float(d["g"][a, b]), "h": float(d["h"][a, b])})
+            p = prefix.with_name(prefix.name + f"_distribution_y{float(y):g}.csv")
+            _write_csv(p, drows)
+            paths.append(p)
+        return paths
+
+    def table(self) -> str:
+        """A printable table of the bulk fields with their discretisation-error estimates, beside
+        the bulk theory at the measured a."""
+        lines = []
+        for i in range(self.members):
+            g, imp = self.theory(i if self.ensemble else None)
+            w = {k: float(v[i]) for k, v in self.walls.items()}
+            lines.append(f"member {i}: L = {float(np.asarray(self.length)[i]):g}, walls u = ({w['u_lower']:g}, "
+                         f"{w['u_upper']:g}), T = ({w['T_lower']:g}, {w['T_upper']:g}); "
+                         f"{int(np.asarray(self.info['iterations'])[i])} sweeps")
+            lines.append(f"  {'field':8s} {'solver':>12s} {'disc. err':>10s} {'theory(a)':>12s}")
+            for k in GAS_FIELDS:
+                v, e = float(self.fields[k][i]), float(self.fields[k + "_err"][i])
+                th = float(np.asarray(getattr(g, k))) if k != "a" else v
+                lines.append(f"  {k:8s} {v:12.6g} {e:10.2g} {th:12.6g}")
+            for j in range(self.system.n_tracers):
+                for k in IMPURITY_FIELDS:
+                    v = np.asarray(self.fields[k])[i]
+                    e = np.asarray(self.fields[k + "_err"])[i]
+                    v, e = (float(v), float(e)) if v.ndim == 0 else (float(v[j]), float(e[j]))
+                    tv = np.asarray(getattr(imp, k))
+                    tv = float(tv) if tv.ndim == 0 else float(tv[j])
+                    lines.append(f"  {k + (f'[{j}]' if self.system.n_tracers > 1 else ''):8s} {v:12.6g} {e:10.2g} "
+                                 f"{tv:12.6g}")
+        return "\n".join(lines)
+
+
+def _s_profiles(y, g):
+    from .reduce import scaled_coordinate
+    import jax
+
+    return jax.vmap(scaled_coordinate)(np.asarray(y), np.asarray(g.n), np.asarray(g.T))
+
+
+def _write_csv(path, rows):
+    if not rows:
+        path.write_text("")
+        return
+    cols = []
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)

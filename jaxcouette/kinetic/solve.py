@@ -1,0 +1,275 @@
+r"""``solve_couette``: the deterministic kinetic solution of the whole Couette channel from the
+keywords of ``dsmc.run_couette`` (docs/kinetic.md).
+
+Procedure for every ensemble member (one compiled, ``vmap``-ed program for all of them):
+
+1. a **pilot** solve on the requested grid sizes, with velocity ranges from a generous estimate
+   (flow velocities between the walls, T up to max T_w + U²/24) and a loose tolerance;
+2. the velocity grids are **designed** from the pilot's temperature and velocity ranges (per
+   species, widened by ``margin``); a second pilot if the ranges moved by more than the margin;
+3. the **final** solve from the pilot's profiles, to ``tol``;
+4. the **error estimate**: the same on a grid coarser by ``refine`` in every direction;
+   ``<name>_err`` = |f − f_coarse| / (refine² − 1), the Richardson estimate of the remaining
+   discretisation error of a second-order method (not a statistical error).
+"""
+from __future__ import annotations
+
+import functools
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._config import check_float64
+from .._validate import scalar, show
+from ..models import get_model
+from ..system import System
+from .program import Design, Physics, Start, solve_channel
+from .reduce import GAS_FIELDS, IMPURITY_FIELDS, cell_centres
+from .result import KineticResult
+from .settings import DEFAULT, Discretisation, walls_from_keywords
+
+__all__ = ["solve_couette", "physics_of", "heuristic_design", "compiled"]
+
+_CHECKS_GAS = ("p_spread",)
+_CHECKS_TRACER = ("du_max", "n_ratio_spread", "chi_spread")
+
+
+@functools.lru_cache(maxsize=32)
+def compiled(disc, model, bulk_fraction, centre_exclusion):
+    """The jitted, member-vmapped :func:`~.program.solve_channel` for static settings."""
+    fn = functools.partial(solve_channel, disc=disc, model=model, bulk_fraction=bulk_fraction,
+                           centre_exclusion=centre_exclusion)
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)))
+
+
+def physics_of(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
+               wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None, mass_ratio=None,
+               size_ratio=1.0, alpha12=None, model="gk", system=None):
+    """(System, Physics with a leading member axis (E,), ensemble: bool) of the keywords."""
+    from ..dsmc.params import physics_keywords
+
+    alpha, model, mass_ratio, size_ratio, alpha12 = physics_keywords(system, alpha, model, mass_ratio, size_ratio,
+                                                                     alpha12)
+    al = np.asarray(alpha, dtype=float)
+    if al.ndim > 1:
+        raise ValueError(f"alpha must be a number or a 1-d sequence (ensemble members), got shape {al.shape}")
+    if al.ndim == 0:
+        sysm = System.of(alpha=float(al), model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
+                         alpha12=alpha12)
+    else:
+        if not np.all((al > 0) & (al <= 1)):
+            bad = al[np.argmax(~((al > 0) & (al <= 1)))]
+            raise ValueError(f"alpha must lie in (0, 1], got {show(bad.item())}")
+        sysm = System.of(alpha=float(al[0]), model=model, mass_ratio=mass_ratio, size_ratio=size_ratio,
+                         alpha12=alpha12)
+    L = np.asarray(length, dtype=float)
+    if L.ndim > 1 or not np.all(np.isfinite(L)) or np.any(L <= 0):
+        raise ValueError(f"length must be a positive number or a 1-d sequence of them, got {show(length)}")
+    u_lo, u_hi, T_lo, T_hi = walls_from_keywords(
+        wall_speed=wall_speed, wall_temperature=wall_temperature, wall_temperature_lower=wall_temperature_lower,
+        wall_temperature_upper=wall_temperature_upper, wall_velocity_lower=wall_velocity_lower,
+        wall_velocity_upper=wall_velocity_upper)
+    arrays = [al, L, u_lo, u_hi, T_lo, T_hi]
+    ensemble = any(np.ndim(a) == 1 for a in arrays)
+    try:
+        shape = np.broadcast_shapes(*(np.shape(a) for a in arrays))
+    except ValueError:
+        raise ValueError("alpha, wall_speed, length and the wall settings given as sequences must have one "
+                         f"length (ensemble members), got shapes {[np.shape(a) for a in arrays]}") from None
+    E = int(np.prod(shape)) if shape else 1
+    b = [np.broadcast_to(a, (E,)).astype(float) for a in arrays]
+    al_e, L_e, ulo, uhi, tlo, thi = b
+    if system is None and al.ndim == 1 and sysm.tracers:
+        a12 = alpha12
+        if a12 is None:  # alpha12 = alpha of each member
+            a12_e = np.repeat(al_e[:, None], sysm.n_tracers, axis=1)
+        else:
+            a12_e = np.broadcast_to(np.asarray([t.alpha12 for t in sysm.tracers], float), (E, sysm.n_tracers))
+    else:
+        a12_e = np.broadcast_to(np.asarray([t.alpha12 for t in sysm.tracers], float).reshape(1, -1),
+                                (E, sysm.n_tracers))
+    mu = np.broadcast_to(np.asarray([t.mass_ratio for t in sysm.tracers], float).reshape(1, -1), (E, sysm.n_tracers))
+    om = np.broadcast_to(np.asarray([t.size_ratio for t in sysm.tracers], float).reshape(1, -1), (E, sysm.n_tracers))
+    phys = Physics(alpha=al_e, length=L_e, u_walls=np.stack([ulo, uhi], -1), T_walls=np.stack([tlo, thi], -1),
+                   mass_ratio=np.ascontiguousarray(mu), size_ratio=np.ascontiguousarray(om),
+                   alpha12=np.ascontiguousarray(a12_e))
+    return sysm, phys, ensemble
+
+
+def heuristic_design(phys):
+    """Generous velocity ranges for the pilot solve, per member: flow velocities between the walls,
+    temperatures from min T_w / 2 to max T_w + (ΔU)²/24 (tracers: the same, per unit mass)."""
+    u = np.asarray(phys.u_walls)
+    T = np.asarray(phys.T_walls)
+    dU = u[:, 1] - u[:, 0]
+    lo = 0.5 * T.min(1)
+    hi = T.max(1) + dU ** 2 / 24.0
+    S = phys.mass_ratio.shape[1]
+    f = lambda v: np.repeat(v[:, None], S + 1, axis=1)  # noqa: E731
+    return Design(u.min(1), u.max(1), f(lo), f(hi))
+
+
+def _heuristic_start(phys, K):
+    E = phys.alpha.shape[0]
+    y = np.asarray(jax.vmap(lambda L: cell_centres(L, K))(jnp.asarray(phys.length)))
+    u = np.asarray(phys.u_walls)
+    T = np.asarray(phys.T_walls)
+    x = y / phys.length[:, None]  # -1/2..1/2
+    ux = 0.8 * (u[:, :1] + (u[:, 1:] - u[:, :1]) * (x + 0.5))
+    dU = u[:, 1] - u[:, 0]
+    Tw = T[:, :1] + (T[:, 1:] - T[:, :1]) * (x + 0.5)
+    Tp = Tw + (dU ** 2 / 60.0)[:, None] * (1.0 - 4.0 * x * x) + 0.1 * T.mean(1, keepdims=True)
+    n = 1.0 / Tp
+    n = n / n.mean(1, keepdims=True)
+    S = phys.mass_ratio.shape[1]
+    del E
+    c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    return Start(c(n), c(ux), c(Tp), c(np.repeat(Tp[:, None, :], S, axis=1)))
+
+
+def _design_from(sol, phys, margin):
+    """Design ranges from a solution's profiles (and the walls), widened by ``margin``."""
+    T = np.asarray(sol.gas.T)
+    u = np.asarray(sol.gas.ux)
+    Tw = np.asarray(phys.T_walls)
+    uw = np.asarray(phys.u_walls)
+    lo = [np.minimum(T.min(1), Tw.min(1)) / margin]
+    hi = [np.maximum(T.max(1), Tw.max(1)) * margin]
+    if sol.tracers is not None:
+        T1 = np.asarray(sol.tracers.T)  # (E, S, K)
+        lo += list(np.moveaxis(np.minimum(T1.min(2), Tw.min(1)[:, None]) / margin, 1, 0))
+        hi += list(np.moveaxis(np.maximum(T1.max(2), Tw.max(1)[:, None]) * margin, 1, 0))
+    umin = np.minimum(u.min(1), uw.min(1))
+    umax = np.maximum(u.max(1), uw.max(1))
+    return Design(umin, umax, np.stack(lo, 1), np.stack(hi, 1))
+
+
+def _start_from(sol, y_from, y_to):
+    g = sol.gas
+    interp = lambda q: np.stack([np.interp(yt, yf, qq) for yt, yf, qq in zip(y_to, y_from, np.asarray(q))])  # noqa: E731
+    n, ux, T = interp(g.n), interp(g.ux), interp(g.T)
+    if sol.tracers is not None:
+        T1 = np.asarray(sol.tracers.T)
+        T1 = np.stack([np.stack([np.interp(yt, yf, t) for t in tt]) for yt, yf, tt in zip(y_to, y_from, T1)])
+    else:
+        T1 = np.zeros((n.shape[0], 0, n.shape[1]))
+    return Start(n, ux, T, T1)
+
+
+def _covered(design, new):
+    """The pilot's design covered the ranges the new design asks for."""
+    return bool(np.all(np.asarray(new.T_hi) <= np.asarray(design.T_hi))
+                and np.all(np.asarray(new.T_lo) >= np.asarray(design.T_lo)))
+
+
+def _run(phys, design, start, tol, disc, model, bulk_fraction, centre_exclusion):
+    fn = compiled(disc, model, float(bulk_fraction), float(centre_exclusion))
+    args = jax.tree_util.tree_map(jnp.asarray, (phys, design, start))
+    out = fn(*args, jnp.asarray(tol, dtype=float))
+    return jax.tree_util.tree_map(lambda x: x.block_until_ready() if hasattr(x, "block_until_ready") else x, out)
+
+
+def _solve_on(disc, phys, model, bulk_fraction, centre_exclusion, design=None, start=None, progress=False,
+              label=""):
+    """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, pilots)."""
+    K = disc.cells
+    y = np.asarray(jax.vmap(lambda L: cell_centres(L, K))(jnp.asarray(phys.length)))
+    t0 = time.perf_counter()
+    pilots = 0
+    if design is None:
+        design = heuristic_design(phys)
+        start = _heuristic_start(phys, K) if start is None else start
+        for _ in range(3):  # a pilot whose grid did not cover what it found is repeated on the new ranges
+            pilot = _run(phys, design, start, disc.pilot_tol, disc, model, bulk_fraction, centre_exclusion)
+            pilots += 1
+            new = _design_from(pilot, phys, disc.margin)
+            start = _start_from(pilot, y, y)
+            covered = _covered(design, new)
+            design = new
+            if covered:
+                break
+        if progress:
+            print(f"[kinetic] {label}{pilots} pilot solve(s), design T_gas = [{np.min(design.T_lo[:, 0]):.3g}, "
+                  f"{np.max(design.T_hi[:, 0]):.3g}] ({time.perf_counter() - t0:.1f} s)", flush=True)
+    elif start is None:
+        start = _heuristic_start(phys, K)
+    sol = _run(phys, design, start, disc.tol, disc, model, bulk_fraction, centre_exclusion)
+    return sol, design, time.perf_counter() - t0, pilots, y
+
+
+def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
+                  wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None, mass_ratio=None,
+                  size_ratio=1.0, alpha12=None, model="gk", system=None, discretisation=None, error_estimate=True,
+                  bulk_fraction=0.5, centre_exclusion=0.2, progress=False):
+    r"""Steady Couette flow of the kinetic model (gas + tracer species), solved deterministically in
+    the whole channel, walls and Knudsen layers included.
+
+    Physics and geometry take the keywords of :func:`jaxcouette.dsmc.run_couette`, in the same
+    simulation units (docs/theory.md §9.1: mean gas density 1, temperature unit = default wall
+    temperature, lengths in λ/√2; run B2 is ``length=8, wall_speed=20``): ``alpha`` or
+    ``system=``, ``model``, ``wall_speed``, ``length``, ``wall_temperature`` and the per-wall
+    overrides ``wall_temperature_lower``, ``wall_temperature_upper``, ``wall_velocity_lower``,
+    ``wall_velocity_upper``, ``mass_ratio`` (None, a number, or one per tracer species),
+    ``size_ratio``, ``alpha12``. ``alpha``, ``length`` and the wall settings may be 1-d sequences
+    (ensemble members, solved together by one ``vmap``-ed program).
+
+    The kinetic equations are those the DSMC simulates (:class:`jaxcouette.dsmc.BGKDrag`): gas BGK
+    relaxation at ν = n T^{1/2} plus drag ζ = z ν; tracers relax at β(χ)ν2 towards f12 (u12, T12 of
+    docs/theory.md §1.2) with drag z1(χ)ν2, driven by the converged gas (tracers never act on it).
+
+    Args:
+        discretisation: a :class:`~jaxcouette.kinetic.Discretisation` (default
+            :data:`~jaxcouette.kinetic.DEFAULT`).
+        error_estimate: also solve on the grid coarser by ``discretisation.refine`` and report
+            ``<name>_err`` = |f − f_coarse|/(refine² − 1), an estimate of the discretisation error of
+            each bulk field (not a noise estimate; NaN when False).
+        bulk_fraction, centre_exclusion: the bulk window and the heat-flux fit exclusion of the
+            DSMC measurement (docs/theory.md §9.3).
+        progress: print what is being solved.
+
+    Returns:
+        :class:`~jaxcouette.kinetic.KineticResult` with the field names of
+        :class:`jaxcouette.dsmc.Measurement`, the profiles across the channel, the velocity
+        distributions, the system and the settings.
+    """
+    check_float64()
+    disc = DEFAULT if discretisation is None else discretisation
+    if not isinstance(disc, Discretisation):
+        raise ValueError(f"discretisation must be a kinetic.Discretisation, got {type(disc).__name__}")
+    scalar("bulk_fraction", bulk_fraction, 0.0, 1.0, lo_open=True)
+    scalar("centre_exclusion", centre_exclusion, 0.0, 1.0, hi_open=True)
+    sysm, phys, ensemble = physics_of(alpha=alpha, wall_speed=wall_speed, length=length,
+                                      wall_temperature=wall_temperature, wall_temperature_lower=wall_temperature_lower,
+                                      wall_temperature_upper=wall_temperature_upper,
+                                      wall_velocity_lower=wall_velocity_lower, wall_velocity_upper=wall_velocity_upper,
+                                      mass_ratio=mass_ratio, size_ratio=size_ratio, alpha12=alpha12, model=model,
+                                      system=system)
+    mdl = get_model(sysm.model)
+    E = phys.alpha.shape[0]
+    if progress:
+        print(f"[kinetic] {E} channel(s), {sysm.n_tracers} tracer species, grid {disc.cells} cells x "
+              f"{disc.vx} v_x x {disc.vy} v_y", flush=True)
+    t0 = time.perf_counter()
+    sol, design, secs, pilots, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
+    errs = None
+    coarse_info = None
+    if error_estimate:
+        dc = disc.coarser()
+        yc = np.asarray(jax.vmap(lambda L: cell_centres(L, dc.cells))(jnp.asarray(phys.length)))
+        start = _start_from(sol, y, yc)
+        csol, _, csecs, _, _ = _solve_on(dc, phys, mdl, bulk_fraction, centre_exclusion, design=design, start=start)
+        ratio = (disc.cells / dc.cells + disc.vx / dc.vx + disc.vy / dc.vy) / 3.0
+        errs = {k: np.abs(np.asarray(sol.fields[k]) - np.asarray(csol.fields[k])) / (ratio ** 2 - 1.0)
+                for k in GAS_FIELDS + IMPURITY_FIELDS if k in sol.fields}
+        coarse_info = dict(discretisation=dc.to_dict(), seconds=csecs,
+                           iterations=np.asarray(csol.iterations).tolist(), refine_ratio=ratio)
+    total = time.perf_counter() - t0
+    info = dict(seconds=total, seconds_fine=secs, pilots=pilots, iterations=np.asarray(sol.iterations),
+                residual=np.asarray(sol.residual), error_grid=coarse_info)
+    if progress:
+        print(f"[kinetic] solved in {total:.1f} s (sweeps per member: {np.asarray(sol.iterations).tolist()})",
+              flush=True)
+    return KineticResult.build(sol, errs, sysm, phys, design, disc, ensemble, y, info,
+                               dict(bulk_fraction=float(bulk_fraction), centre_exclusion=float(centre_exclusion)))
