@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 from jax.lax.linalg import tridiagonal_solve
 
-__all__ = ["Moments", "moments", "to_sigma", "from_sigma", "cell_sigma", "maxwellian", "drag_coeffs",
+__all__ = ["Moments", "moments", "spd_solve", "to_sigma", "from_sigma", "cell_sigma", "maxwellian", "drag_coeffs",
            "apply_tridiag", "wall_emission", "outflow_flux", "sweep", "recurrence"]
 
 
@@ -123,12 +123,34 @@ def maxwellian(n, ux, uy, theta, grid):
         jnp.stack([a(2, 0) + a(0, 2), a(3, 0) + a(1, 2), a(2, 1) + a(0, 3), a(4, 0) + 2 * a(2, 2) + a(0, 4)], -1),
     ], -2)
     t = jnp.stack([n, jnp.zeros_like(n), jnp.zeros_like(n), 2.0 * n * theta], axis=-1)
-    c = jnp.linalg.solve(M, t[..., None])[..., 0]  # (K, 4)
+    c = spd_solve(M, t)  # (K, 4)
     Ax = Gx * (c[:, 0:1] + c[:, 1:2] * Vx + c[:, 3:4] * Vx * Vx)  # (K, Nx)
     By = Gy * (c[None, :, 2:3] * Vy + c[None, :, 3:4] * Vy * Vy)  # (2, K, Nh)
     g = Gy[..., None] * Ax[None, :, None, :] + By[..., None] * Gx[None, :, None, :]  # (2, K, Nh, Nx)
     g = to_sigma(g[0], g[1])
     return jnp.stack([g, cell_sigma(theta)[:, :, None, None] * g])
+
+
+def spd_solve(A, b):
+    """Solve A x = b for small symmetric positive-definite A (..., n, n) by unrolled Gaussian
+    elimination without pivoting (stable for SPD matrices; cheaper to compile than an LU call)."""
+    n = A.shape[-1]
+    A = [[A[..., i, j] for j in range(n)] for i in range(n)]
+    b = [b[..., i] for i in range(n)]
+    for k in range(n):
+        inv = 1.0 / A[k][k]
+        for i in range(k + 1, n):
+            f = A[i][k] * inv
+            for j in range(k + 1, n):
+                A[i][j] = A[i][j] - f * A[k][j]
+            b[i] = b[i] - f * b[k]
+    x = [None] * n
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc = acc - A[i][j] * x[j]
+        x[i] = acc / A[i][i]
+    return jnp.stack(x, -1)
 
 
 def drag_coeffs(V, fv):

@@ -56,8 +56,9 @@ class Start(NamedTuple):
 
 
 class Solution(NamedTuple):
-    """Steady state of one channel: gas and tracer states (upwind frame), moments, bulk fields, and
-    the iteration record (sweeps of the joint iteration and its final relative residual)."""
+    """Steady state of one channel: gas and tracer states (upwind frame), moments, bulk fields, the
+    iteration record (sweeps of the joint iteration and its final relative residual) and the
+    velocity grids (stacked over species, the gas first)."""
 
     X: Any
     X1: Any
@@ -66,6 +67,7 @@ class Solution(NamedTuple):
     fields: Any
     iterations: Any
     residual: Any
+    grids: Any = None
 
 
 def grids_of(design, physics, disc):
@@ -115,8 +117,8 @@ def solve_channel(physics, design, start, tol, *, disc, model, bulk_fraction=0.5
     bulk = bulk_mask(K, bulk_fraction)
     fields, aux = reduce_gas(mo, y, bulk, centre_exclusion)
     if S == 0:
-        return Solution(Xs[0], None, mo, None, fields, info.iterations, info.residual)
+        return Solution(Xs[0], None, mo, None, fields, info.iterations, info.residual, grids)
     mo1 = jax.tree_util.tree_map(lambda a: a[1:], mos)
     f1 = jax.vmap(lambda m1, mass: reduce_tracer(m1, mo, aux, mass))(mo1, masses[1:])
     fields = dict(fields, **f1)
-    return Solution(Xs[0], Xs[1:], mo, mo1, fields, info.iterations, info.residual)
+    return Solution(Xs[0], Xs[1:], mo, mo1, fields, info.iterations, info.residual, grids)

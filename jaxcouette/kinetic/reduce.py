@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .operators import spd_solve
+
 __all__ = ["GAS_FIELDS", "IMPURITY_FIELDS", "cell_centres", "bulk_mask", "scaled_coordinate", "reduce_gas",
            "reduce_tracer"]
 
@@ -35,10 +37,16 @@ def bulk_mask(K, bulk_fraction):
 
 
 def scaled_coordinate(y, n, T):
-    """s(y) = ∫ n T^{1/2} dy (trapezoid on the cell centres), s = 0 at y = 0."""
+    """s(y) = ∫ n T^{1/2} dy (trapezoid on the cell centres), s = 0 at y = 0 (linear interpolation;
+    the centres are those of uniform cells, symmetric about 0)."""
     nu = n * jnp.sqrt(jnp.maximum(T, 0.0))
     s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (nu[1:] + nu[:-1]) * jnp.diff(y))])
-    return s - jnp.interp(0.0, y, s)
+    K = y.shape[0]
+    if K % 2:  # uniform cells: y = 0 is the centre of the middle cell, or the face between two
+        s0 = s[K // 2]
+    else:
+        s0 = 0.5 * (s[K // 2 - 1] + s[K // 2])
+    return s - s0
 
 
 def _polyfit(x, y, w, deg):
@@ -48,7 +56,7 @@ def _polyfit(x, y, w, deg):
     V = jnp.stack([t ** p for p in range(deg, -1, -1)], -1)
     A = (V * w[:, None]).T @ V
     b = (V * w[:, None]).T @ y
-    c = jnp.linalg.solve(A, b)
+    c = spd_solve(A, b)
     return c / scale ** jnp.arange(deg, -1, -1)
 
 

@@ -64,8 +64,6 @@ class KineticResult:
     # ------------------------------------------------------------------ construction
     @staticmethod
     def build(sol, errs, system, phys, design, disc, ensemble, y, info, settings):
-        from .grid import velocity_grid  # noqa: F401  (grids are rebuilt from the design on demand)
-
         scalar_tracer = system.scalar_tracer
         f = {}
         for k in GAS_FIELDS + IMPURITY_FIELDS + _CHECKS:
@@ -91,10 +89,12 @@ class KineticResult:
         walls = {"u_lower": np.asarray(phys.u_walls)[:, 0], "u_upper": np.asarray(phys.u_walls)[:, 1],
                  "T_lower": np.asarray(phys.T_walls)[:, 0], "T_upper": np.asarray(phys.T_walls)[:, 1]}
         states = (np.asarray(sol.X), None if sol.X1 is None else np.asarray(sol.X1))
+        grids = {k: np.asarray(getattr(sol.grids, k)) for k in ("vx", "wx", "vy", "wy")}  # (E, 1 + S, n)
+        grids["mass"] = np.concatenate([np.ones((phys.alpha.shape[0], 1)), np.asarray(phys.mass_ratio, float)], 1)
+        grids["alpha"] = np.asarray(phys.alpha)
         return KineticResult(fields=f, profiles=prof, system=system, discretisation=disc, ensemble=ensemble,
                              walls=walls, length=np.asarray(phys.length), design=jsonable(design._asdict()),
-                             info=info, settings=settings, states=states,
-                             grids=(phys, design))
+                             info=info, settings=settings, states=states, grids=grids)
 
     # ------------------------------------------------------------------ field access
     def __getattr__(self, name):
@@ -112,7 +112,8 @@ class KineticResult:
     def members(self) -> int:
         return int(np.shape(self.fields["a"])[0])
 
-    def _member(self, member):
+    def member_index(self, member):
+        """The member index for ``member`` (None for a single channel)."""
         if self.ensemble:
             if member is None:
                 raise ValueError(f"member: this result has {self.members} ensemble members; pass member=<index>")
@@ -124,78 +125,54 @@ class KineticResult:
 
     def profile(self, member=None) -> dict:
         """The profile columns of one member (cells on the last axis)."""
-        i = self._member(member)
+        i = self.member_index(member)
         return {k: np.asarray(v)[i] for k, v in self.profiles.items()}
 
     # ------------------------------------------------------------------ distributions
-    def _grid(self, species, i):
-        from .program import grids_of
-        import jax.numpy as jnp
-        import jax
+    def velocity_grid_of(self, species, i):
+        """(grid, mass) of species index ``species`` (0: gas) of member index ``i``: the grid as a
+        dict of numpy arrays ``vx, wx`` and the positive half ``vy, wy``."""
+        g = {k: self.grids[k][i, species] for k in ("vx", "wx", "vy", "wy")}
+        return g, float(self.grids["mass"][i, species])
 
-        phys, design = self.grids
-        p = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[i]), phys)
-        d = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[i]), design)
-        grids, masses = grids_of(d, p, self.discretisation)
-        return jax.tree_util.tree_map(lambda x: x[species], grids), float(masses[species])
+    def species_index(self, tracer):
+        """0 for the gas (``tracer=None``), 1 + the tracer's index otherwise (index or mass ratio)."""
+        return 0 if tracer is None else 1 + self.system.tracer_index(tracer)
 
-    def _species_index(self, species):
-        if species in (None, "gas", 0):
-            return 0
-        if isinstance(species, str):
-            raise ValueError(f"species must be 'gas', a tracer index or a tracer mass ratio, got {species!r}")
-        return 1 + self.system.tracer_index(species)
-
-    def distribution(self, y, *, species="gas", member=None) -> dict:
+    def distribution(self, y, *, tracer=None, member=None) -> dict:
         r"""The Chu-reduced distributions g = ∫f dv_z and h = ∫v_z² f dv_z at the plane ``y``
         (linear interpolation between the two nearest cell centres), on the full velocity grid:
         ``{"vx" (Nx,), "vy" (Ny,), "wx", "wy", "g" (Ny, Nx), "h", "n", "ux", "uy", "T", "mass", "y"}``
-        (n, u, T: moments of the interpolated g, h). ``species``: "gas", a tracer index or a tracer
-        mass ratio."""
-        from .operators import from_sigma, moments
-        import jax.numpy as jnp
-
-        i = self._member(member)
-        s = self._species_index(species)
+        (n, u, T: moments of the interpolated g, h). ``tracer``: None for the gas, else a tracer
+        index or mass ratio."""
+        i = self.member_index(member)
+        s = self.species_index(tracer)
         L = float(np.asarray(self.length)[i])
         yv = float(y)
         if not -L / 2 <= yv <= L / 2:
             raise ValueError(f"y must lie in [-L/2, L/2] = [{-L / 2:g}, {L / 2:g}], got {y!r}")
-        X = self.states[0][i] if s == 0 else self.states[1][i, s - 1]
-        grid, mass = self._grid(s, i)
+        X = np.asarray(self.states[0][i] if s == 0 else self.states[1][i, s - 1])
+        grid, mass = self.velocity_grid_of(s, i)
         yc = np.asarray(self.profiles["y"])[i]
         K = yc.size
         t = np.clip((yv - yc[0]) / (yc[1] - yc[0]), 0.0, K - 1.0)
         c0 = int(min(np.floor(t), K - 2))
         w1 = t - c0
-        Xp = np.asarray(X)
-
-        def at(q):  # (Ny, Nx) at cell c of component q, full v_y ascending
-            plus, minus = from_sigma(jnp.asarray(Xp[q]))
-            return np.concatenate([np.asarray(minus)[:, ::-1], np.asarray(plus)], axis=1)
-
-        g = (1 - w1) * at(0)[c0] + w1 * at(0)[c0 + 1]
-        h = (1 - w1) * at(1)[c0] + w1 * at(1)[c0 + 1]
-        vy = np.asarray(grid.vy)
-        wy = np.asarray(grid.wy)
+        full = full_grid(X)  # (2q, K, Ny, Nx) physical cells, v_y ascending
+        g = (1 - w1) * full[0, c0] + w1 * full[0, c0 + 1]
+        h = (1 - w1) * full[1, c0] + w1 * full[1, c0 + 1]
+        vy, wy = grid["vy"], grid["wy"]
         full_vy = np.concatenate([-vy[::-1], vy])
         full_wy = np.concatenate([wy[::-1], wy])
-        nh = vy.size
-        # moments of the interpolated plane (one cell, both halves in the upwind frame layout)
-        Xm = np.zeros((2, 2, 1, nh, g.shape[1]))
-        Xm[0, 0, 0], Xm[0, 1, 0] = g[nh:], g[:nh][::-1]
-        Xm[1, 0, 0], Xm[1, 1, 0] = h[nh:], h[:nh][::-1]
-        mo = moments(jnp.asarray(Xm), grid, mass)
-        return {"y": yv, "vx": np.asarray(grid.vx), "vy": full_vy, "wx": np.asarray(grid.wx), "wy": full_wy,
-                "g": g, "h": h, "n": float(mo.n[0]), "ux": float(mo.ux[0]), "uy": float(mo.uy[0]),
-                "T": float(mo.T[0]), "mass": mass}
+        mo = plane_moments(g, h, grid["vx"], grid["wx"], full_vy, full_wy, mass)
+        return dict(y=yv, vx=grid["vx"], vy=full_vy, wx=grid["wx"], wy=full_wy, g=g, h=h, mass=mass, **mo)
 
-    def marginal(self, y, *, component="x", species="gas", member=None):
+    def marginal(self, y, *, component="x", tracer=None, member=None):
         r"""The reduced velocity marginal at the plane ``y``: ``(c, φ)`` with c = (v_i − u_i)/(T/m)^{1/2}
         at the grid nodes and φ(c) = (T/m)^{1/2} ∫ g dv_j / n (∫φ dc = 1) — what
         :func:`jaxcouette.velocity_marginal` gives for the bulk theory (components "x" and "y";
         the z-dependence is integrated out by the Chu reduction)."""
-        d = self.distribution(y, species=species, member=member)
+        d = self.distribution(y, tracer=tracer, member=member)
         th = np.sqrt(d["T"] / d["mass"])
         if component == "x":
             c = (d["vx"] - d["ux"]) / th
@@ -211,7 +188,7 @@ class KineticResult:
     def theory(self, member=None):
         """The bulk theory (``System.theory``) at the solver's measured a: (GasSolution,
         ImpuritySolution or None) — the comparison of docs/theory.md §9.3.6."""
-        i = self._member(member)
+        i = self.member_index(member)
         return self.system.theory(float(np.asarray(self.fields["a"])[i]))
 
     # ------------------------------------------------------------------ output
@@ -277,11 +254,11 @@ class KineticResult:
         for y in distributions:
             drows = []
             for i in range(self.members):
-                for s in ["gas"] + list(range(S)):
-                    d = self.distribution(y, species=s, member=i if self.ensemble else None)
+                for s in [None] + list(range(S)):
+                    d = self.distribution(y, tracer=s, member=i if self.ensemble else None)
                     for a, vy in enumerate(d["vy"]):
                         for b, vx in enumerate(d["vx"]):
-                            drows.append({"member": i, "species": s, "vx": float(vx), "vy": float(vy),
+                            drows.append({"member": i, "species": "gas" if s is None else s, "vx": float(vx), "vy": float(vy),
                                           "g": float(d["g"][a, b]), "h": float(d["h"][a, b])})
             p = prefix.with_name(prefix.name + f"_distribution_y{float(y):g}.csv")
             _write_csv(p, drows)
@@ -316,10 +293,31 @@ class KineticResult:
 
 
 def _s_profiles(y, g):
-    from .reduce import scaled_coordinate
-    import jax
+    """s(y) of every member (numpy; the trapezoid rule of :func:`~.reduce.scaled_coordinate`)."""
+    y, n, T = (np.asarray(a) for a in (y, g.n, g.T))
+    nu = n * np.sqrt(np.maximum(T, 0.0))
+    s = np.concatenate([np.zeros((y.shape[0], 1)), np.cumsum(0.5 * (nu[:, 1:] + nu[:, :-1]) * np.diff(y, axis=1), 1)], 1)
+    K = y.shape[1]
+    s0 = s[:, K // 2] if K % 2 else 0.5 * (s[:, K // 2 - 1] + s[:, K // 2])
+    return s - s0[:, None]
 
-    return jax.vmap(scaled_coordinate)(np.asarray(y), np.asarray(g.n), np.asarray(g.T))
+
+def full_grid(X):
+    """(g, h) of an upwind-frame state (2, 2, K, Nh, Nx) on physical cells with v_y ascending:
+    (2, K, 2 Nh, Nx) (numpy)."""
+    X = np.asarray(X)
+    plus, minus = X[:, 0], X[:, 1][:, ::-1]
+    return np.concatenate([minus[:, :, ::-1], plus], axis=2)
+
+
+def plane_moments(g, h, vx, wx, vy, wy, mass):
+    """n, u_x, u_y, T of distributions g, h (Ny, Nx) on a full grid (numpy)."""
+    W = wy[:, None] * wx[None, :]
+    n = np.sum(W * g)
+    ux = np.sum(W * vx[None, :] * g) / n
+    uy = np.sum(W * vy[:, None] * g) / n
+    e = np.sum(W * ((vx[None, :] - ux) ** 2 + (vy[:, None] - uy) ** 2) * g) + np.sum(W * h)
+    return dict(n=float(n), ux=float(ux), uy=float(uy), T=float(mass * e / (3.0 * n)))
 
 
 def _write_csv(path, rows):

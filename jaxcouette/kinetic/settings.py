@@ -37,6 +37,8 @@ class Discretisation:
         pilot_tol: tolerance of the pilot solve that designs the grids.
         refine: the coarser grid of the error estimate has cells, vx, vy divided by ``refine``
             (rounded; vy kept even).
+        fast_compile: compile without XLA's backend optimisation (about half the compile time,
+            about twice the run time: for tiny grids, tests and quick looks).
     """
 
     cells: int = 100
@@ -53,6 +55,7 @@ class Discretisation:
     margin: float = 1.12
     pilot_tol: float = 1e-5
     refine: float = 1.5
+    fast_compile: bool = False
 
     def __post_init__(self):
         scalar("cells", self.cells, 8, integer=True)
@@ -71,6 +74,8 @@ class Discretisation:
         scalar("margin", self.margin, 1.0)
         scalar("pilot_tol", self.pilot_tol, 0.0, 1e-1, lo_open=True)
         scalar("refine", self.refine, 1.0, lo_open=True)
+        if not isinstance(self.fast_compile, bool):
+            raise ValueError(f"fast_compile must be True or False, got {show(self.fast_compile)}")
 
     def coarser(self) -> "Discretisation":
         """The discretisation of the error estimate (every resolution divided by ``refine``)."""
@@ -81,6 +86,11 @@ class Discretisation:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def compiler_options(self):
+        """XLA options of the compiled programs (see ``fast_compile``)."""
+        return {"xla_backend_optimization_level": 0} if self.fast_compile else None
 
 
 #: tiny grids for quick looks and tests (γ to a few 1e-3)

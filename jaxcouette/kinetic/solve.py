@@ -26,11 +26,11 @@ from .._validate import scalar, show
 from ..models import get_model
 from ..system import System
 from .program import Design, Physics, Start, solve_channel
-from .reduce import GAS_FIELDS, IMPURITY_FIELDS, cell_centres
+from .reduce import GAS_FIELDS, IMPURITY_FIELDS
 from .result import KineticResult
 from .settings import DEFAULT, Discretisation, walls_from_keywords
 
-__all__ = ["solve_couette", "physics_of", "heuristic_design", "compiled"]
+__all__ = ["solve_couette", "physics_of", "heuristic_design", "pilot_design", "compiled"]
 
 _CHECKS_GAS = ("p_spread",)
 _CHECKS_TRACER = ("du_max", "n_ratio_spread", "chi_spread")
@@ -41,7 +41,7 @@ def compiled(disc, model, bulk_fraction, centre_exclusion):
     """The jitted, member-vmapped :func:`~.program.solve_channel` for static settings."""
     fn = functools.partial(solve_channel, disc=disc, model=model, bulk_fraction=bulk_fraction,
                            centre_exclusion=centre_exclusion)
-    return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)))
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)), compiler_options=disc.compiler_options)
 
 
 def physics_of(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
@@ -111,9 +111,15 @@ def heuristic_design(phys):
     return Design(u.min(1), u.max(1), f(lo), f(hi))
 
 
+def centres(length, K):
+    """Cell centres (E, K) of every member (numpy)."""
+    L = np.asarray(length, dtype=float)[:, None]
+    return -0.5 * L + (np.arange(K) + 0.5) * (L / K)
+
+
 def _heuristic_start(phys, K):
     E = phys.alpha.shape[0]
-    y = np.asarray(jax.vmap(lambda L: cell_centres(L, K))(jnp.asarray(phys.length)))
+    y = centres(phys.length, K)
     u = np.asarray(phys.u_walls)
     T = np.asarray(phys.T_walls)
     x = y / phys.length[:, None]  # -1/2..1/2
@@ -171,32 +177,40 @@ def _run(phys, design, start, tol, disc, model, bulk_fraction, centre_exclusion)
     return jax.tree_util.tree_map(lambda x: x.block_until_ready() if hasattr(x, "block_until_ready") else x, out)
 
 
-def _solve_on(disc, phys, model, bulk_fraction, centre_exclusion, design=None, start=None, progress=False,
-              label=""):
-    """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, pilots)."""
+def pilot_design(disc, phys, model, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label=""):
+    """Velocity-grid design and initial profiles from pilot solve(s) on the grid sizes of ``disc``
+    (see the module): ``(design, start)``; a pilot whose grid did not cover the ranges it found
+    is repeated on the new ranges (at most 3 pilots)."""
     K = disc.cells
-    y = np.asarray(jax.vmap(lambda L: cell_centres(L, K))(jnp.asarray(phys.length)))
+    y = centres(phys.length, K)
     t0 = time.perf_counter()
-    pilots = 0
+    design = heuristic_design(phys)
+    start = _heuristic_start(phys, K)
+    for pilots in range(1, 4):
+        pilot = _run(phys, design, start, disc.pilot_tol, disc, model, bulk_fraction, centre_exclusion)
+        new = _design_from(pilot, phys, disc.margin)
+        start = _start_from(pilot, y, y)
+        covered = _covered(design, new)
+        design = new
+        if covered:
+            break
+    if progress:
+        print(f"[kinetic] {label}{pilots} pilot solve(s), design T_gas = [{np.min(design.T_lo[:, 0]):.3g}, "
+              f"{np.max(design.T_hi[:, 0]):.3g}] ({time.perf_counter() - t0:.1f} s)", flush=True)
+    return design, start
+
+
+def _solve_on(disc, phys, model, bulk_fraction, centre_exclusion, design=None, start=None, progress=False):
+    """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, y)."""
+    K = disc.cells
+    y = centres(phys.length, K)
+    t0 = time.perf_counter()
     if design is None:
-        design = heuristic_design(phys)
-        start = _heuristic_start(phys, K) if start is None else start
-        for _ in range(3):  # a pilot whose grid did not cover what it found is repeated on the new ranges
-            pilot = _run(phys, design, start, disc.pilot_tol, disc, model, bulk_fraction, centre_exclusion)
-            pilots += 1
-            new = _design_from(pilot, phys, disc.margin)
-            start = _start_from(pilot, y, y)
-            covered = _covered(design, new)
-            design = new
-            if covered:
-                break
-        if progress:
-            print(f"[kinetic] {label}{pilots} pilot solve(s), design T_gas = [{np.min(design.T_lo[:, 0]):.3g}, "
-                  f"{np.max(design.T_hi[:, 0]):.3g}] ({time.perf_counter() - t0:.1f} s)", flush=True)
+        design, start = pilot_design(disc, phys, model, bulk_fraction, centre_exclusion, progress=progress)
     elif start is None:
         start = _heuristic_start(phys, K)
     sol = _run(phys, design, start, disc.tol, disc, model, bulk_fraction, centre_exclusion)
-    return sol, design, time.perf_counter() - t0, pilots, y
+    return sol, design, time.perf_counter() - t0, y
 
 
 def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
@@ -252,21 +266,21 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
         print(f"[kinetic] {E} channel(s), {sysm.n_tracers} tracer species, grid {disc.cells} cells x "
               f"{disc.vx} v_x x {disc.vy} v_y", flush=True)
     t0 = time.perf_counter()
-    sol, design, secs, pilots, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
+    sol, design, secs, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
     errs = None
     coarse_info = None
     if error_estimate:
         dc = disc.coarser()
-        yc = np.asarray(jax.vmap(lambda L: cell_centres(L, dc.cells))(jnp.asarray(phys.length)))
+        yc = centres(phys.length, dc.cells)
         start = _start_from(sol, y, yc)
-        csol, _, csecs, _, _ = _solve_on(dc, phys, mdl, bulk_fraction, centre_exclusion, design=design, start=start)
+        csol, _, csecs, _ = _solve_on(dc, phys, mdl, bulk_fraction, centre_exclusion, design=design, start=start)
         ratio = (disc.cells / dc.cells + disc.vx / dc.vx + disc.vy / dc.vy) / 3.0
         errs = {k: np.abs(np.asarray(sol.fields[k]) - np.asarray(csol.fields[k])) / (ratio ** 2 - 1.0)
                 for k in GAS_FIELDS + IMPURITY_FIELDS if k in sol.fields}
         coarse_info = dict(discretisation=dc.to_dict(), seconds=csecs,
                            iterations=np.asarray(csol.iterations).tolist(), refine_ratio=ratio)
     total = time.perf_counter() - t0
-    info = dict(seconds=total, seconds_fine=secs, pilots=pilots, iterations=np.asarray(sol.iterations),
+    info = dict(seconds=total, seconds_fine=secs, iterations=np.asarray(sol.iterations),
                 residual=np.asarray(sol.residual), error_grid=coarse_info)
     if progress:
         print(f"[kinetic] solved in {total:.1f} s (sweeps per member: {np.asarray(sol.iterations).tolist()})",
