@@ -69,6 +69,17 @@ def test_tracer_identical_to_the_gas_is_the_gas(b2):
     np.testing.assert_allclose(prof["n1"][1], prof["n"], rtol=1e-12)
 
 
+def test_elastic_limit():
+    # the same compiled program (α is data): an elastic gas heats (γ > 0) and the walls take out
+    # all the viscous heating (no drag); the identical tracer is still the gas
+    r = kinetic.solve_couette(alpha=1.0, wall_speed=4.0, length=8.0, mass_ratio=[2.0, 1.0],
+                              discretisation=TINY, error_estimate=False)
+    b = balances(r)
+    assert abs(b["energy_in"]) < 1e-9 * b["viscous_heating"] and b["energy_dissipated"] == 0.0
+    assert abs(b["heating_defect"]) < 1e-2 and r.gamma > 0
+    assert abs(r.chi[1] - 1.0) < 1e-12 and r.chi[0] > 1.0
+
+
 def test_shear_rate_is_the_dsmc_one(b2):
     # the DSMC's B2 measures a ≈ 1.06 (docs/theory.md §9.5); the tiny grid resolves a to ~2 % (the
     # comparison with the theory at real grids: tests/test_kinetic_slow.py)

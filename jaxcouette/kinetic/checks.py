@@ -31,7 +31,7 @@ def balances(result, *, member=None, tracer=None):
     ``mass_flux_max`` (max over faces of |Σ w v_y ĝ|, relative to Σ w |v_y| ĝ), ``mean_density``,
     ``energy_in`` (walls → species), ``energy_exchanged`` (a tracer's relaxation towards f12, which
     exchanges energy with the gas; 0 for the gas), ``energy_dissipated`` (drag), ``energy_defect``
-    = (in + exchanged − dissipated)/dissipated, and for the gas ``viscous_heating``, ``cooling``, ``wall_heat_flux``,
+    = (in + exchanged − dissipated) relative to the energy flux the walls emit, and for the gas ``viscous_heating``, ``cooling``, ``wall_heat_flux``,
     ``heating_defect`` = (heating − cooling − wall flux)/heating."""
     i = result.member_index(member)
     s = result.species_index(tracer)
@@ -79,7 +79,8 @@ def balances(result, *, member=None, tracer=None):
     mean_density = float(np.mean(n))
     e_of = lambda gf, hf: 0.5 * mass * np.sum(W * vy * ((vx * vx + vy * vy) * gf + hf), axis=(-2, -1))  # noqa: E731
     # frame 0 enters at the lower wall and leaves at the upper one; frame 1 the reverse
-    e_in = e_of(emis_g[0], emis_h[0]) + e_of(emis_g[1], emis_h[1]) - e_of(out_g[0], out_h[0]) - e_of(out_g[1], out_h[1])
+    e_emit = e_of(emis_g[0], emis_h[0]) + e_of(emis_g[1], emis_h[1])
+    e_in = e_emit - e_of(out_g[0], out_h[0]) - e_of(out_g[1], out_h[1])
     if s == 0:
         z = float(result.system.collision_model.z(float(result.grids["alpha"][i])))
         zeta = z * n * np.sqrt(T)
@@ -103,7 +104,7 @@ def balances(result, *, member=None, tracer=None):
         e_relax = float(np.sum(dy * lam * (E(T12, u12x, u12y) - E(T, ux, uy))))
     out = {"mass_flux_max": mass_flux_max, "mean_density": mean_density, "energy_in": float(e_in),
            "energy_exchanged": e_relax, "energy_dissipated": e_drag,
-           "energy_defect": float((e_in + e_relax - e_drag) / e_drag)}
+           "energy_defect": float((e_in + e_relax - e_drag) / e_emit)}
     if s == 0:
         y = np.asarray(result.profiles["y"])[i]
         prof = result.profile(member)

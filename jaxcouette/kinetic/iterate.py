@@ -105,9 +105,9 @@ def fixed_point(phi, x0, *, m=8, tol=1e-10, max_iter=2000, gmres_tol=1e-10, gmre
     def f(x):
         return phi(x) - x
 
-    def solve(f_, x_init):
+    def solve(f_, x_init):  # aux as floats: custom_root gives integer aux integer (not float0) tangents
         x, info = anderson(lambda x: f_(x) + x, x_init, m=m, tol=tol, max_iter=max_iter)
-        return x, info
+        return x, tuple(jnp.asarray(v, x.dtype) for v in info)
 
     def tangent_solve(g, y):
         def gm(op, b):
@@ -117,5 +117,6 @@ def fixed_point(phi, x0, *, m=8, tol=1e-10, max_iter=2000, gmres_tol=1e-10, gmre
 
         return jax.lax.custom_linear_solve(g, y, solve=gm, transpose_solve=gm)
 
-    x, info = jax.lax.custom_root(f, x0, solve, tangent_solve, has_aux=True)
-    return x, jax.tree_util.tree_map(jax.lax.stop_gradient, info)
+    x, aux = jax.lax.custom_root(f, x0, solve, tangent_solve, has_aux=True)
+    it, res, ok = (jax.lax.stop_gradient(v) for v in aux)
+    return x, IterationInfo(it.astype(jnp.int32), res, ok > 0.5)

@@ -70,7 +70,7 @@ def traced_start(u_walls, T_walls, length, K, S):
 def _program(disc, model, bulk_fraction, centre_exclusion):
     fn = functools.partial(solve_channel, disc=disc, model=model, bulk_fraction=bulk_fraction,
                            centre_exclusion=centre_exclusion, differentiable=True)
-    return jax.vmap(fn, in_axes=(0, 0, 0, None))
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)))  # (compiler options: top-level jit only)
 
 
 def bulk_observables(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None, size_ratio=1.0, model="gk",

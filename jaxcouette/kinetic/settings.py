@@ -38,7 +38,9 @@ class Discretisation:
         refine: the coarser grid of the error estimate has cells, vx, vy divided by ``refine``
             (rounded; vy kept even).
         fast_compile: compile without XLA's backend optimisation (about half the compile time,
-            about twice the run time: for tiny grids, tests and quick looks).
+            about twice the run time: for tiny grids, tests and quick looks); used by
+            :func:`~jaxcouette.kinetic.solve_couette` only (XLA options need a top-level ``jit``,
+            and :func:`~jaxcouette.kinetic.bulk_observables` is meant to be traced by the caller).
     """
 
     cells: int = 100
