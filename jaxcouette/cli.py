@@ -10,6 +10,7 @@ Subcommands::
     jaxcouette simulate ... --checkpoint run.ckpt.npz      # restart file; the same command again resumes it
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
+    jaxcouette kinetic --alpha 0.5 --wall-speed 20 --length 8 --mass-ratio 2 --out b2   # deterministic solver
 
 ``sweep`` accepts a comma-separated list for one of the parameters (``--alpha 0.3,0.5,0.7`` or, for the
 impurity, ``--mass-ratio``, ``--alpha12``, ``--size-ratio``): the CSV then has one row per (value, a).
@@ -328,6 +329,41 @@ def cmd_compare(args):
     return 0
 
 
+# -------------------------------------------------------------------------------- kinetic
+def cmd_kinetic(args):
+    from . import kinetic
+
+    presets = {"fast": kinetic.FAST, "default": kinetic.DEFAULT, "fine": kinetic.FINE}
+    disc = presets[args.grid]
+    over = {k: getattr(args, k) for k in ("cells", "vx", "vy", "tol") if getattr(args, k) is not None}
+    if args.fast_compile:
+        over["fast_compile"] = True
+    if over:
+        import dataclasses
+
+        disc = dataclasses.replace(disc, **over)
+    one = lambda v: None if v is None else (v[0] if len(v) == 1 else v)  # noqa: E731
+    mu = args.mass_ratio
+    if mu is not None and len(mu) == 1:
+        mu = mu[0]
+    print(f"[kinetic] alpha = {args.alpha:g} ({args.model}), U_w = {args.wall_speed}, length = {args.length}, "
+          f"grid {disc.cells} cells x {disc.vx} v_x x {disc.vy} v_y" + (f", tracers mu = {mu}" if mu is not None else "")
+          + " ...", flush=True)
+    r = kinetic.solve_couette(alpha=args.alpha, wall_speed=one(args.wall_speed), length=one(args.length),
+                              wall_temperature=one(args.wall_temperature),
+                              wall_temperature_lower=one(args.wall_temperature_lower),
+                              wall_temperature_upper=one(args.wall_temperature_upper),
+                              wall_velocity_lower=one(args.wall_velocity_lower),
+                              wall_velocity_upper=one(args.wall_velocity_upper), mass_ratio=mu,
+                              size_ratio=args.size_ratio, alpha12=args.alpha12, model=args.model, discretisation=disc,
+                              error_estimate=not args.no_error_estimate, progress=True)
+    print(r.table(theory=not args.no_theory))
+    planes = args.distributions if args.distributions is not None else [0.0]
+    for p in r.save(args.out, distributions=planes):
+        print(f"wrote {p}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------- parser
 def build_parser():
     p = _Parser(prog=PROG, description="Nonlinear Couette flow of a granular gas and a granular "
@@ -440,6 +476,39 @@ def build_parser():
     c.add_argument("--no-kinetic-model", action="store_true", help="skip the kinetic-model DSMC")
     c.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     c.set_defaults(func=cmd_compare)
+
+    k = sub.add_parser("kinetic", help="deterministic kinetic solution of the whole channel (no noise)",
+                       description="The kinetic model the DSMC simulates, solved deterministically in the whole "
+                                   "channel between diffuse walls (Knudsen layers included): prints the bulk "
+                                   "fields (the DSMC's reduction) with their discretisation-error estimates beside "
+                                   "the bulk theory at the measured a, and writes <out>.json (everything + settings "
+                                   "+ versions), <out>_bulk.csv, <out>_profiles.csv and <out>_distribution_y<y>.csv.")
+    k.add_argument("--alpha", type=float, required=True, help="gas restitution α in (0, 1]")
+    k.add_argument("--wall-speed", type=_floats, default=None,
+                   help="relative wall speed U_w (walls at -U_w/2, +U_w/2); a comma list: one channel each")
+    k.add_argument("--length", type=_floats, default=[8.0], help="plate separation L in λ/√2 (default 8 = run B2)")
+    k.add_argument("--wall-temperature", type=_floats, default=[1.0], help="both walls' temperature (default 1)")
+    k.add_argument("--wall-temperature-lower", type=_floats, default=None, help="lower wall's temperature")
+    k.add_argument("--wall-temperature-upper", type=_floats, default=None, help="upper wall's temperature")
+    k.add_argument("--wall-velocity-lower", type=_floats, default=None, help="lower wall's x-velocity")
+    k.add_argument("--wall-velocity-upper", type=_floats, default=None, help="upper wall's x-velocity")
+    k.add_argument("--mass-ratio", type=_floats, default=None, help="tracer μ (a comma list: several species)")
+    k.add_argument("--size-ratio", type=float, default=1.0, help="tracer ω = d1/d2")
+    k.add_argument("--alpha12", type=float, default=None, help="tracer–gas restitution α12 (default α)")
+    k.add_argument("--model", default="gk", choices=["gk", "viscosity"], help="collision-frequency preset")
+    k.add_argument("--grid", default="default", choices=["fast", "default", "fine"], help="discretisation preset")
+    k.add_argument("--cells", type=_positive_int, default=None, help="cells across the channel")
+    k.add_argument("--vx", type=_positive_int, default=None, help="v_x nodes")
+    k.add_argument("--vy", type=_positive_int, default=None, help="v_y nodes (even)")
+    k.add_argument("--tol", type=float, default=None, help="iteration tolerance (relative sweep residual)")
+    k.add_argument("--fast-compile", action="store_true",
+                   help="compile without XLA's backend optimisation (quicker start, slower run: small grids)")
+    k.add_argument("--no-error-estimate", action="store_true", help="skip the coarser grid of the error estimate")
+    k.add_argument("--no-theory", action="store_true", help="print the table without the bulk theory at the measured a")
+    k.add_argument("--distributions", type=_floats, default=None,
+                   help="planes y (comma list) at which to write the distributions (default: the centre, 0)")
+    k.add_argument("--out", default="kinetic", help="output prefix")
+    k.set_defaults(func=cmd_kinetic)
     return p
 
 
@@ -457,7 +526,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            raise CLIError("missing command (figures, sweep, fit, simulate, compare); see 'jaxcouette --help'")
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, kinetic); see 'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)

@@ -116,6 +116,21 @@ def test_save_writes_csv_and_json_with_metadata(b2, tmp_path):
     assert len(rows) == 2 and "gamma" in rows[0] and "chi_1" in rows[0]
 
 
+def test_cli_prints_the_table_and_saves(b2, tmp_path, capsys):
+    from jaxcouette import cli
+
+    rc = cli.main(["kinetic", "--alpha", "0.5", "--wall-speed", "20", "--length", "8", "--mass-ratio", "2,1",
+                   "--cells", "24", "--vx", "24", "--vy", "12", "--tol", "1e-12", "--fast-compile",
+                   "--no-error-estimate", "--no-theory", "--out", str(tmp_path / "k")])  # the fixture's program
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "gamma" in out and "disc. err" in out and "chi[1]" in out
+    d = json.loads((tmp_path / "k.json").read_text())
+    assert abs(d["fields"]["gamma"][0] - b2.gamma) < 1e-12
+    assert (tmp_path / "k_distribution_y0.csv").exists()
+    assert cli.main(["kinetic", "--alpha", "0.5", "--wall-speed", "20", "--vy", "13"]) == 2
+
+
 @pytest.mark.parametrize("kw, text", [
     (dict(alpha=1.5), "alpha must lie in"),
     (dict(wall_temperature_lower=-1.0), "wall_temperature_lower"),

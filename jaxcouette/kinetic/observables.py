@@ -27,13 +27,16 @@ __all__ = ["Observables", "bulk_observables", "design_for", "traced_design", "tr
 
 
 class Observables(NamedTuple):
-    """Bulk values of the solver per wall speed: ``a``, ``gamma`` (E,), ``chi`` (E, S), or (E,)
-    for one tracer given as a number, or None without tracers; ``iterations`` and ``residual`` of
-    each steady solve (no derivatives)."""
+    """Bulk values of the solver per wall speed: ``a``, ``gamma``, ``eta`` (E,), ``chi`` (E, S), or
+    (E,) for one tracer given as a number, or None without tracers; ``fields``: every bulk field of
+    the reduction (the names of :class:`jaxcouette.dsmc.Measurement`, tracer fields (E, S)), all
+    differentiable; ``iterations`` and ``residual`` of each steady solve (no derivatives)."""
 
     a: Any
     gamma: Any
     chi: Any
+    eta: Any
+    fields: Any
     iterations: Any
     residual: Any
 
@@ -76,7 +79,7 @@ def _program(disc, model, bulk_fraction, centre_exclusion):
 def bulk_observables(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None, size_ratio=1.0, model="gk",
                      wall_temperature=1.0, discretisation=None, design=None, start=None, bulk_fraction=0.5,
                      centre_exclusion=0.2):
-    r"""(a, γ, χ) of the kinetic solution at each wall speed: :class:`Observables`.
+    r"""(a, γ, χ, η*, ...) of the kinetic solution at each wall speed: :class:`Observables`.
 
     Args:
         wall_speed: U_w, a number or a 1-d array (E,) — the walls move at ∓U_w/2.
@@ -142,7 +145,8 @@ def bulk_observables(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None
     chi = sol.fields.get("chi") if S else None
     if chi is not None and scalar_tracer:
         chi = chi[:, 0]
-    return Observables(sol.fields["a"], sol.fields["gamma"], chi, sol.iterations, sol.residual)
+    return Observables(sol.fields["a"], sol.fields["gamma"], chi, sol.fields["eta"], sol.fields, sol.iterations,
+                       sol.residual)
 
 
 def design_for(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None, size_ratio=1.0, model="gk",

@@ -3,12 +3,17 @@ r"""Bulk reduction of the solver's profiles, exactly as the DSMC measurement doe
 differentiated.
 
 On the cell centres y_i: ν2 = n2 T2^{1/2} (c = 1), s(y) = ∫ν2 dy by the trapezoid rule with s = 0 at
-mid-channel (linear interpolation); bulk = the cells with |y| < ``bulk_fraction`` · L/2;
+mid-channel (linear interpolation); bulk = the cells with |y| < ``bulk_fraction`` · L/2 (weighted by
+the fraction of each cell inside the window, :func:`bulk_mask`: the DSMC's 0/1 mask when the window
+ends on cell faces);
 least-squares fits u_x = u0 + a s and T2 = c0 + c1 s + c2 s² over the bulk cells, γ = −c2 (m2 = 1);
 η* = −⟨P_xy⟩/(⟨p⟩ a), N = ⟨P_xx − P_yy⟩/⟨p⟩, M = ⟨P_zz − P_yy⟩/⟨p⟩, P_yy/p = ⟨P_yy⟩/⟨p⟩ (bulk
 means), κ* and φ* the slopes through the origin of −q_y and q_x against (5p/2)∂_sT2 over the bulk
 cells with |s| > ``centre_exclusion`` · max|s|. Tracer: χ = ⟨T1⟩/⟨T2⟩, the same with p1 = n1 T1,
-mass μ and ∂_sT2; the checks ``p_spread``, ``du_max``, ``n_ratio_spread``, ``chi_spread``.
+mass μ and ∂_sT2; the checks ``p_spread``, ``du_max``, ``n_ratio_spread``, ``chi_spread``; and
+for the Couette class (:mod:`jaxcouette.couette_classes`) the slope ``T_slope`` = c1 = ∂_sT2 at
+s = 0 and the wall positions ``s_lower``, ``s_upper`` (s extrapolated half a cell beyond the
+outer cell centres).
 """
 from __future__ import annotations
 
@@ -29,11 +34,15 @@ def cell_centres(length, K):
 
 
 def bulk_mask(K, bulk_fraction):
-    """Cells whose centre lies in the central ``bulk_fraction`` of the channel (static)."""
+    """Weight of every cell in the bulk window |y| ≤ ``bulk_fraction`` · L/2: the fraction of the
+    cell inside it (static). When the window edges fall on cell faces (K·bulk_fraction/2 an
+    integer, e.g. the DSMC's 100 cells and the central half) these are the DSMC's 0/1 weights of
+    the cells whose centre is inside; otherwise the edge cells count in part, so that the fits
+    converge to the continuous fits over the window as the cells shrink."""
     import numpy as np
 
     y = -0.5 + (np.arange(K) + 0.5) / K
-    return np.abs(y) < 0.5 * bulk_fraction
+    return np.clip((0.5 * bulk_fraction - (np.abs(y) - 0.5 / K)) * K, 0.0, 1.0)
 
 
 def scaled_coordinate(y, n, T):
@@ -87,7 +96,8 @@ def reduce_gas(mo, y, bulk, centre_exclusion):
     gq = 2.5 * p * dTds
     out = {"a": a, "gamma": -c2, "eta": -mean(mo.Pxy) / (pb * a), "N": mean(mo.Pxx - mo.Pyy) / pb,
            "M": mean(mo.Pzz - mo.Pyy) / pb, "Pyy": mean(mo.Pyy) / pb, "kappa": -_through_origin(gq, mo.qy, far),
-           "phi": _through_origin(gq, mo.qx, far), "p_spread": _spread(p, w)}
+           "phi": _through_origin(gq, mo.qx, far), "p_spread": _spread(p, w),
+           "T_slope": c1, "s_lower": s[0] - 0.5 * (s[1] - s[0]), "s_upper": s[-1] + 0.5 * (s[-1] - s[-2])}
     return out, dict(s=s, dTds=dTds, w=w, far=far, a=a)
 
 

@@ -15,13 +15,15 @@ import numpy as np
 from ..metadata import jsonable, run_metadata
 from .reduce import GAS_FIELDS, IMPURITY_FIELDS
 
-__all__ = ["KineticResult", "PROFILE_COLUMNS", "TRACER_PROFILE_COLUMNS"]
+__all__ = ["KineticResult", "PROFILE_COLUMNS", "TRACER_PROFILE_COLUMNS", "GEOMETRY_FIELDS"]
 
 #: gas profile columns (per cell): y, s and the moments (pressure tensor and heat flux with m2 = 1)
 PROFILE_COLUMNS = ("y", "s", "n", "ux", "uy", "T", "Pxx", "Pyy", "Pzz", "Pxy", "qx", "qy")
 #: tracer profile columns, per species (density relative to the species' mean density)
 TRACER_PROFILE_COLUMNS = ("n1", "ux1", "uy1", "T1", "Pxx1", "Pyy1", "Pzz1", "Pxy1", "qx1", "qy1", "chi_local")
 _CHECKS = ("p_spread", "du_max", "n_ratio_spread", "chi_spread")
+#: bulk-fit geometry: ∂_sT2 at s = 0 and the walls' positions in s (for the Couette class)
+GEOMETRY_FIELDS = ("T_slope", "s_lower", "s_upper")
 _MOMENTS = ("n", "ux", "uy", "T", "Pxx", "Pyy", "Pzz", "Pxy", "qx", "qy")
 
 
@@ -66,7 +68,7 @@ class KineticResult:
     def build(sol, errs, system, phys, design, disc, ensemble, y, info, settings):
         scalar_tracer = system.scalar_tracer
         f = {}
-        for k in GAS_FIELDS + IMPURITY_FIELDS + _CHECKS:
+        for k in GAS_FIELDS + IMPURITY_FIELDS + _CHECKS + GEOMETRY_FIELDS:
             v = np.asarray(sol.fields[k], dtype=float) if k in sol.fields else np.zeros((phys.alpha.shape[0], 0))
             f[k] = v
             if k in GAS_FIELDS + IMPURITY_FIELDS:
@@ -106,7 +108,20 @@ class KineticResult:
 
     @property
     def field_names(self):
-        return _field_names() + _CHECKS
+        return _field_names() + _CHECKS + GEOMETRY_FIELDS
+
+    def couette_class(self):
+        """The Couette class code of every member (:func:`jaxcouette.couette_classes.classify_couette`,
+        from the bulk fit's γ and ∂_sT2 at s = 0 and the wall positions in s; γ = 0 and ∂_sT2 = 0 are
+        decided at 1e-4 of their natural scales, a² and T at the centre)."""
+        from ..couette_classes import classify_couette
+
+        f = self.fields
+        T0 = np.asarray(self.profiles["T"])[:, self.profiles["T"].shape[1] // 2]
+        out = classify_couette(f["gamma"], slope=f["T_slope"], s_lower=f["s_lower"], s_upper=f["s_upper"],
+                               gamma_tol=1e-4 * np.asarray(f["a"]) ** 2, slope_tol=1e-4 * np.sqrt(T0))
+        out = np.asarray(out)
+        return out if self.ensemble else out[0]
 
     @property
     def members(self) -> int:
@@ -265,30 +280,31 @@ class KineticResult:
             paths.append(p)
         return paths
 
-    def table(self) -> str:
+    def table(self, *, theory=True) -> str:
         """A printable table of the bulk fields with their discretisation-error estimates, beside
-        the bulk theory at the measured a."""
+        the bulk theory at the measured a (``theory=False``: without that column)."""
         lines = []
         for i in range(self.members):
-            g, imp = self.theory(i if self.ensemble else None)
+            g, imp = self.theory(i if self.ensemble else None) if theory else (None, None)
             w = {k: float(v[i]) for k, v in self.walls.items()}
             lines.append(f"member {i}: L = {float(np.asarray(self.length)[i]):g}, walls u = ({w['u_lower']:g}, "
                          f"{w['u_upper']:g}), T = ({w['T_lower']:g}, {w['T_upper']:g}); "
                          f"{int(np.asarray(self.info['iterations'])[i])} sweeps")
-            lines.append(f"  {'field':8s} {'solver':>12s} {'disc. err':>10s} {'theory(a)':>12s}")
+            lines.append(f"  {'field':8s} {'solver':>12s} {'disc. err':>10s}" + (f" {'theory(a)':>12s}" if theory else ""))
             for k in GAS_FIELDS:
                 v, e = float(self.fields[k][i]), float(self.fields[k + "_err"][i])
-                th = float(np.asarray(getattr(g, k))) if k != "a" else v
-                lines.append(f"  {k:8s} {v:12.6g} {e:10.2g} {th:12.6g}")
+                th = "" if g is None else f" {(float(np.asarray(getattr(g, k))) if k != 'a' else v):12.6g}"
+                lines.append(f"  {k:8s} {v:12.6g} {e:10.2g}{th}")
             for j in range(self.system.n_tracers):
                 for k in IMPURITY_FIELDS:
                     v = np.asarray(self.fields[k])[i]
                     e = np.asarray(self.fields[k + "_err"])[i]
                     v, e = (float(v), float(e)) if v.ndim == 0 else (float(v[j]), float(e[j]))
-                    tv = np.asarray(getattr(imp, k))
-                    tv = float(tv) if tv.ndim == 0 else float(tv[j])
-                    lines.append(f"  {k + (f'[{j}]' if self.system.n_tracers > 1 else ''):8s} {v:12.6g} {e:10.2g} "
-                                 f"{tv:12.6g}")
+                    th = ""
+                    if imp is not None:
+                        tv = np.asarray(getattr(imp, k))
+                        th = f" {float(tv) if tv.ndim == 0 else float(tv[j]):12.6g}"
+                    lines.append(f"  {k + (f'[{j}]' if self.system.n_tracers > 1 else ''):8s} {v:12.6g} {e:10.2g}{th}")
         return "\n".join(lines)
 
 
