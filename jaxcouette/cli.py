@@ -79,7 +79,8 @@ def cmd_figures(args):
         raise CLIError("--points must be >= 10")
     figures.make_figures(args.out, dsmc=not args.no_dsmc, particles=args.particles, steps=args.steps,
                          key=args.key, points=args.points, a_max=args.a_max,
-                         cache=args.cache or figures.CACHE_FILE, progress=True)
+                         cache=args.cache or figures.CACHE_FILE, progress=True,
+                         kinetic=None if args.kinetic == "none" else args.kinetic)
     if args.save_cache:
         if args.no_dsmc:
             raise CLIError("--save-cache needs a DSMC run (drop --no-dsmc)")
@@ -385,6 +386,8 @@ def build_parser():
     f.add_argument("--a-max", type=float, default=1.8, help="largest shear rate a of the theory lines")
     f.add_argument("--cache", default=None, help="cached DSMC JSON to use with --no-dsmc")
     f.add_argument("--save-cache", default=None, metavar="JSON", help="also store the DSMC points here")
+    f.add_argument("--kinetic", default="cached", choices=["cached", "run", "none"],
+                   help="kinetic-solver lines: the shipped ones (default), solved now (minutes), or none")
     f.set_defaults(func=cmd_figures)
 
     s = sub.add_parser("sweep", help="theory over a grid of shear rates a",

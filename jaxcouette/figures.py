@@ -8,6 +8,13 @@ blue), a_th and a_c marked; DSMC symbols with jackknife error bars, either from 
 (:func:`run_dsmc_points`) or from the cached data set shipped in ``jaxcouette/data/dsmc_cache.json``
 (:func:`load_cached_points`).  Used by ``jaxcouette figures`` (:mod:`jaxcouette.cli`).
 
+Kinetic-solver lines (issue 26): the deterministic solution of the same kinetic model in the same
+finite channels (:mod:`jaxcouette.kinetic`), reduced exactly as the DSMC — along the DSMC's channels
+(and below them, down through a_c) and in a wider channel — computed by :func:`run_kinetic_lines` or
+read from ``jaxcouette/data/kinetic_cache.json`` (:func:`load_kinetic_lines`). They answer the seed
+paper's open question numerically: what the finite channel gives below a_th, where the theory is a
+continuation, and below a_c, where it has no solution.
+
 Float64 must be enabled by the caller (the CLI does it).
 """
 from __future__ import annotations
@@ -28,6 +35,18 @@ MASS_RATIOS = (2.0, 0.5)
 DSMC_RUNS = ((7.0, 10.0), (12.0, 10.0), (20.0, 8.0), (30.0, 6.0), (34.0, 5.0), (40.0, 4.0))
 DSMC_KEYS = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
 CACHE_FILE = pathlib.Path(__file__).parent / "data" / "dsmc_cache.json"
+KINETIC_CACHE_FILE = pathlib.Path(__file__).parent / "data" / "kinetic_cache.json"
+#: kinetic-solver lines: name -> (label, [(U_w, L_sim), ...]). "dsmc_channels" follows the DSMC's six
+#: channels (interpolated between them) and continues below them at L = 10 down through a_c;
+#: "wide" is a channel of 20 (14 mean free paths) over the shear rates it reaches
+KINETIC_LINES = {
+    "dsmc_channels": ("kinetic solver, DSMC channels",
+                      tuple((u, 10.0) for u in (3.0, 4.0, 5.0, 6.0)) + tuple(
+                          (float(u), float(L)) for (u0, L0), (u1, L1) in zip(DSMC_RUNS[:-1], DSMC_RUNS[1:])
+                          for u, L in ((u0, L0), (0.5 * (u0 + u1), 0.5 * (L0 + L1)))) + (DSMC_RUNS[-1],)),
+    "wide": ("kinetic solver, L = 20", tuple((float(u), 20.0) for u in (10.0, 14.0, 18.0, 22.0, 26.0, 32.0, 40.0))),
+}
+KINETIC_KEYS = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
 
 
 def _log(progress, msg):
@@ -111,6 +130,58 @@ def load_cached_points(path=CACHE_FILE):
     return d["points"], d.get("settings", {})
 
 
+def run_kinetic_lines(*, alpha=ALPHA, mass_ratios=MASS_RATIOS, lines=None, discretisation=None, progress=True):
+    """The kinetic solver (:func:`jaxcouette.kinetic.solve_couette`) along every line of
+    :data:`KINETIC_LINES` (one ensemble per line), tracers ``mass_ratios``. Returns
+    ``(lines, settings)``: name -> list of point dicts (U_w, L_sim, mu and :data:`KINETIC_KEYS` with
+    ``_err``, the discretisation-error estimates)."""
+    from jaxcouette import kinetic
+
+    lines = KINETIC_LINES if lines is None else lines
+    disc = discretisation or kinetic.Discretisation(cells=100, vx=40, vy=40, members_per_call=4)
+    out = {}
+    t0 = time.perf_counter()
+    for name, (label, runs) in lines.items():
+        U = [u for u, _ in runs]
+        L = [l for _, l in runs]
+        _log(progress, f"[figures] kinetic solver, {label}: {len(runs)} channels ...")
+        r = kinetic.solve_couette(alpha=alpha, wall_speed=U, length=L, mass_ratio=tuple(mass_ratios),
+                                  discretisation=disc, error_estimate=True, progress=progress)
+        pts = []
+        for i, (u, l) in enumerate(runs):
+            for j, mu in enumerate(mass_ratios):
+                p = {"line": name, "U_w": u, "L_sim": l, "mu": float(mu)}
+                for k in KINETIC_KEYS:
+                    v, e = np.asarray(r.fields[k])[i], np.asarray(r.fields[k + "_err"])[i]
+                    p[k], p[k + "_err"] = (float(v[j]), float(e[j])) if v.ndim else (float(v), float(e))
+                p["couette_class"] = int(r.couette_class()[i])
+                pts.append(p)
+        out[name] = pts
+    settings = dict(alpha=alpha, mass_ratios=list(mass_ratios), discretisation=disc.to_dict(),
+                    lines={k: [v[0], [list(x) for x in v[1]]] for k, v in lines.items()},
+                    seconds=time.perf_counter() - t0)
+    return out, settings
+
+
+def save_kinetic_lines(lines, settings, path=KINETIC_CACHE_FILE):
+    """Write kinetic-solver lines (+ :func:`jaxcouette.metadata.run_metadata` of ``settings``)."""
+    from jaxcouette.metadata import run_metadata
+
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = run_metadata(**settings)
+    path.write_text(json.dumps({"settings": meta["settings"], "metadata": meta, "lines": lines}, indent=1))
+
+
+def load_kinetic_lines(path=KINETIC_CACHE_FILE):
+    """The shipped kinetic-solver lines: (name -> point list, settings)."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"cached kinetic-solver lines not found: {path}")
+    d = json.loads(path.read_text())
+    return d["lines"], d.get("settings", {})
+
+
 def save_cache(points, path, settings):
     """Write a DSMC data set (points + :func:`jaxcouette.metadata.run_metadata` of ``settings``)."""
     from jaxcouette.metadata import run_metadata
@@ -162,6 +233,35 @@ def _points(ax, pts, key, solid, label, color="k", marker="o"):
                 mfc=color if solid else "white", mec=color, lw=1, label=label, zorder=5)
 
 
+_KINETIC_STYLE = {"dsmc_channels": dict(color="tab:red", ls="-", marker=".", ms=5),
+                  "wide": dict(color="darkorange", ls="--", marker="x", ms=4)}
+
+
+def _kinetic_line(ax, kin, key, mu=None, label=True, ls=None):
+    """Solver lines of ``key`` (per tracer ``mu`` for impurity fields), ordered by a."""
+    if not kin:
+        return
+    for name, pts in kin.items():
+        pp = [p for p in pts if mu is None or abs(p["mu"] - mu) < 1e-9]
+        if mu is None:  # gas fields: one point per channel
+            seen, q = set(), []
+            for p in pp:
+                if (p["U_w"], p["L_sim"]) not in seen:
+                    seen.add((p["U_w"], p["L_sim"]))
+                    q.append(p)
+            pp = q
+        pp = sorted(pp, key=lambda p: p["a"])
+        if not pp:
+            continue
+        st = dict(_KINETIC_STYLE.get(name, dict(color="tab:purple", ls="-", marker=".")))
+        if ls is not None:
+            st["ls"] = ls
+        a = np.array([p["a"] for p in pp])
+        y = np.array([p[key] for p in pp])
+        lab = pp[0].get("label") or name
+        ax.plot(a ** 2, y, lw=1.2, label=(lab if label else None), zorder=4, **st)
+
+
 def _mark_thresholds(ax, th):
     ath2, ac2 = th["a_th"] ** 2, th["a_c"] ** 2
     ax.axvline(ath2, color="gray", ls="--", lw=1)
@@ -175,11 +275,12 @@ def _mark_thresholds(ax, th):
     ax.text(ac2, 0.97, r"$a_c^2$ ", ha="right", **kw)
 
 
-def _panel(ax, name, th, pts):
-    """Draw one panel (name: '1a', '1b', '2a', '2b')."""
+def _panel(ax, name, th, pts, kin=None):
+    """Draw one panel (name: '1a', '1b', '2a', '2b'); ``kin``: kinetic-solver lines or None."""
     mu_pts = {mu: [p for p in pts if abs(p["mu"] - mu) < 1e-9] for mu in MASS_RATIOS}
     if name == "1a":
         _branch_plot(ax, th, th["gamma"], "-", "theory")
+        _kinetic_line(ax, kin, "gamma")
         # the impurity is a tracer: runs with the same key share the gas, so plot each U_w once
         _points(ax, mu_pts[MASS_RATIOS[0]] or pts, "gamma", True, DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
@@ -189,6 +290,8 @@ def _panel(ax, name, th, pts):
     elif name == "1b":
         _branch_plot(ax, th, th["chi_mu2"], "-", r"theory, $\mu=2$")
         _branch_plot(ax, th, th["chi_mu0.5"], "--", r"theory, $\mu=0.5$")
+        _kinetic_line(ax, kin, "chi", mu=2.0)
+        _kinetic_line(ax, kin, "chi", mu=0.5, label=False, ls=":")
         _points(ax, mu_pts[2.0], "chi", True, DSMC_LABEL + r", $\mu=2$")
         _points(ax, mu_pts[0.5], "chi", False, DSMC_LABEL + r", $\mu=0.5$")
         ax.set_ylabel(r"$\chi = T_1/T_2$")
@@ -197,6 +300,8 @@ def _panel(ax, name, th, pts):
     elif name == "2a":
         _branch_plot(ax, th, th["eta1_mu2"], "-", r"$\eta_1^*$ theory")
         _branch_plot(ax, th, th["N1_mu2"], "--", r"$N_1$ theory")
+        _kinetic_line(ax, kin, "eta1", mu=2.0)
+        _kinetic_line(ax, kin, "N1", mu=2.0, label=False)
         _points(ax, mu_pts[2.0], "eta1", True, r"$\eta_1^*$ " + DSMC_LABEL)
         _points(ax, mu_pts[2.0], "N1", False, r"$N_1$ " + DSMC_LABEL, marker="s")
         ax.set_ylabel(r"$\eta_1^*$, $N_1$")
@@ -204,6 +309,7 @@ def _panel(ax, name, th, pts):
         ax.legend(loc="center right", fontsize=9)
     elif name == "2b":
         _branch_plot(ax, th, th["M1_mu2"], "-", r"$M_1$ theory")
+        _kinetic_line(ax, kin, "M1", mu=2.0)
         _points(ax, mu_pts[2.0], "M1", True, r"$M_1$ " + DSMC_LABEL)
         ax.axhline(0, color="gray", lw=0.6)
         ax.set_ylabel(r"$M_1$")
@@ -228,16 +334,20 @@ def new_figure(figsize):
     return fig
 
 
-def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
-    """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths."""
+def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL, kinetic=None):
+    """Write one PNG per panel and a 2×2 overview ``figures.png``; returns the paths. ``kinetic``:
+    kinetic-solver lines (:func:`load_kinetic_lines`) to draw, or None."""
     out = pathlib.Path(out)
     note = (r"$\alpha=\alpha_{12}=0.5$, $\omega=1$ (gk); black: $\gamma>0$ branch, "
             r"blue: $\gamma<0$ continuation;" + "\nsymbols: " + dsmc_label)
+    if kinetic:
+        note += "; red/orange: kinetic solver (same model, finite channels; dotted: $\\mu=0.5$)"
+        kinetic = {name: [dict(p, label=KINETIC_LINES.get(name, (name,))[0]) for p in v] for name, v in kinetic.items()}
     paths = []
     for name, stem in FIGURES.items():
         fig = new_figure((5.2, 4.2))
         ax = fig.add_subplot()
-        _panel(ax, name, th, pts)
+        _panel(ax, name, th, pts, kinetic)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=7, color="dimgray")
         fig.tight_layout(rect=(0, 0.05, 1, 1))
@@ -247,7 +357,7 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
     fig = new_figure((11, 8.6))
     axs = fig.subplots(2, 2)
     for ax, name in zip(axs.ravel(), FIGURES):
-        _panel(ax, name, th, pts)
+        _panel(ax, name, th, pts, kinetic)
         ax.set_title(f"Fig. {name[0]}" + ax.get_title())
     fig.suptitle("Seed paper Figs. 1 and 2: " + note, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
@@ -258,7 +368,7 @@ def plot_figures(th, pts, out, *, dsmc_label=DSMC_LABEL):
 
 
 def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=240, a_max=1.8,
-                 cache=CACHE_FILE, progress=True):
+                 cache=CACHE_FILE, progress=True, kinetic="cached", kinetic_cache=KINETIC_CACHE_FILE):
     """The whole ``jaxcouette figures`` pipeline; returns the list of written paths."""
     from .metadata import run_metadata
 
@@ -280,14 +390,28 @@ def make_figures(out, *, dsmc=True, particles=5000, steps=4000, key=0, points=24
         dsmc_settings = dict(dsmc_settings, source=str(cache))
         label = f"{DSMC_LABEL}, cached data set"
         _log(progress, f"[figures] DSMC: {len(pts)} cached points from {cache}")
+    if kinetic not in ("cached", "run", None, "none"):
+        raise ValueError(f"kinetic must be 'cached', 'run' or None, got {kinetic!r}")
+    kin, kin_settings = None, None
+    if kinetic == "run":
+        kin, kin_settings = run_kinetic_lines(progress=progress)
+        kin_settings = dict(kin_settings, source="run")
+    elif kinetic == "cached":
+        kin, kin_settings = load_kinetic_lines(kinetic_cache)
+        kin_settings = dict(kin_settings, source=str(kinetic_cache))
+        _log(progress, f"[figures] kinetic solver: {sum(len(v) for v in kin.values())} cached points from "
+                       f"{kinetic_cache}")
     written = []
     write_theory_csv(th, out / "theory.csv")
     write_points_csv(pts, out / "dsmc.csv")
     written += [out / "theory.csv", out / "dsmc.csv"]
+    if kin:
+        write_points_csv([p for v in kin.values() for p in v], out / "kinetic.csv")
+        written.append(out / "kinetic.csv")
     _log(progress, "[figures] plotting ...")
-    written += plot_figures(th, pts, out, dsmc_label=label)
+    written += plot_figures(th, pts, out, dsmc_label=label, kinetic=kin)
     meta = run_metadata(alpha=ALPHA, alpha12=ALPHA, size_ratio=1.0, mass_ratios=list(MASS_RATIOS), model="gk",
-                        points=points, a_max=a_max, dsmc=dsmc_settings)
+                        points=points, a_max=a_max, dsmc=dsmc_settings, kinetic=kin_settings)
     meta.update(results=dict(z=th["z"], a_th=th["a_th"], a_c=th["a_c"], gamma_c=th["gamma_c"]),
                 seconds_theory=t_theory, seconds_total=time.perf_counter() - t_start,
                 files=[p.name for p in written])

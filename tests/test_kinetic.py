@@ -153,6 +153,8 @@ def test_discretisation_validates():
         kinetic.Discretisation(cells=2)
     c = kinetic.Discretisation(cells=90, vx=48, vy=48, refine=1.5).coarser()
     assert (c.cells, c.vx, c.vy) == (60, 32, 32)
+    with pytest.raises(ValueError, match="members_per_call"):
+        kinetic.Discretisation(members_per_call=0)
 
 
 def test_wall_keywords():

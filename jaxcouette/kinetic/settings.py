@@ -37,17 +37,20 @@ class Discretisation:
         pilot_tol: tolerance of the pilot solve that designs the grids.
         refine: the coarser grid of the error estimate has cells, vx, vy divided by ``refine``
             (rounded; vy kept even).
+        members_per_call: ensemble members solved together by one call of the compiled program
+            (``vmap``); more members are solved in several calls (memory: each member keeps its
+            Anderson history, 2·anderson states).
         fast_compile: compile without XLA's backend optimisation (about half the compile time,
             about twice the run time: for tiny grids, tests and quick looks); used by
             :func:`~jaxcouette.kinetic.solve_couette` only (XLA options need a top-level ``jit``,
             and :func:`~jaxcouette.kinetic.bulk_observables` is meant to be traced by the caller).
     """
 
-    cells: int = 100
-    vx: int = 40
-    vy: int = 48
+    cells: int = 120
+    vx: int = 44
+    vy: int = 56
     cutoff: float = 6.0
-    cluster: float = 4.0
+    cluster: float = 6.0
     tol: float = 1e-10
     max_iter: int = 3000
     anderson: int = 8
@@ -57,6 +60,7 @@ class Discretisation:
     margin: float = 1.12
     pilot_tol: float = 1e-5
     refine: float = 1.5
+    members_per_call: int = 8
     fast_compile: bool = False
 
     def __post_init__(self):
@@ -76,6 +80,7 @@ class Discretisation:
         scalar("margin", self.margin, 1.0)
         scalar("pilot_tol", self.pilot_tol, 0.0, 1e-1, lo_open=True)
         scalar("refine", self.refine, 1.0, lo_open=True)
+        scalar("members_per_call", self.members_per_call, 1, integer=True)
         if not isinstance(self.fast_compile, bool):
             raise ValueError(f"fast_compile must be True or False, got {show(self.fast_compile)}")
 
@@ -95,12 +100,13 @@ class Discretisation:
         return {"xla_backend_optimization_level": 0} if self.fast_compile else None
 
 
-#: tiny grids for quick looks and tests (γ to a few 1e-3)
-FAST = Discretisation(cells=40, vx=28, vy=24)
-#: the default: γ, χ to ~1e-3 at length 8, U_w = 20 (benchmarks/kinetic_accuracy.py)
+#: coarse grids for quick looks (γ to ~3e-3, χ to ~2e-3 at length 8, U_w = 20; compiled without
+#: XLA's backend optimisation)
+FAST = Discretisation(cells=52, vx=32, vy=24, fast_compile=True)
+#: the default: γ to ~1e-3, χ to ~1e-4 at length 8, U_w = 20 (benchmarks/kinetic_accuracy.py)
 DEFAULT = Discretisation()
-#: fine grids for reference values
-FINE = Discretisation(cells=200, vx=56, vy=96)
+#: fine grids for reference values (γ to ~3e-4, χ to ~1e-5 at length 8, U_w = 20)
+FINE = Discretisation(cells=204, vx=64, vy=90)
 
 
 def _seq(name, v, lo=None):

@@ -171,10 +171,21 @@ def _covered(design, new):
 
 
 def _run(phys, design, start, tol, disc, model, bulk_fraction, centre_exclusion):
+    """The compiled program on every member, in calls of at most ``disc.members_per_call`` members
+    (the last call padded with copies of its last member, so that every call has one shape)."""
     fn = compiled(disc, model, float(bulk_fraction), float(centre_exclusion))
-    args = jax.tree_util.tree_map(jnp.asarray, (phys, design, start))
-    out = fn(*args, jnp.asarray(tol, dtype=float))
-    return jax.tree_util.tree_map(lambda x: x.block_until_ready() if hasattr(x, "block_until_ready") else x, out)
+    E = int(np.shape(phys.alpha)[0])
+    c = min(E, disc.members_per_call)
+    outs = []
+    for lo in range(0, E, c):
+        idx = np.minimum(np.arange(lo, lo + c), E - 1)
+        args = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[idx]), (phys, design, start))
+        out = fn(*args, jnp.asarray(tol, dtype=float))
+        n = min(c, E - lo)
+        outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], out))
+    if len(outs) == 1:
+        return outs[0]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
 
 
 def pilot_design(disc, phys, model, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label=""):

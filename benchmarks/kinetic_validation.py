@@ -1,0 +1,146 @@
+"""Validation of the kinetic solver (issue 26) against the exact bulk theory and the DSMC.
+
+* ``--widths``: channels of increasing width at fixed shear rate (targets a ≈ 1.2 and 1.6): for every
+  length the wall speed is found by two vmap-ed rounds (a scan, then the interpolated wall speeds);
+  the bulk γ, η*, N, χ (μ = 2) are compared with the theory at the measured a (jc.solve_gas /
+  jc.solve_impurity): the table says how wide a channel must be for 1 % and 0.1 %. The centre
+  distribution of the widest channel at a ≈ 1.2 is compared with jc.velocity_marginal.
+* ``--dsmc``: the six states of the seed figures (jaxcouette/figures.py DSMC_RUNS) against the shipped
+  DSMC data set (jaxcouette/data/dsmc_cache.json): solver − DSMC in units of the DSMC's error bar.
+
+    python benchmarks/kinetic_validation.py [--widths] [--dsmc] [--lengths 4,6,8,12,16,24]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import common  # noqa: E402
+
+import jaxcouette as jc  # noqa: E402
+from jaxcouette import figures, kinetic  # noqa: E402
+from jaxcouette.metadata import machine_line  # noqa: E402
+
+ALPHA = 0.5
+
+
+def disc_for(L, cells_per_unit, vx, vy):
+    K = max(40, int(round(cells_per_unit * L / 4)) * 4)
+    return kinetic.Discretisation(cells=K, vx=vx, vy=vy, cluster=6.0, max_iter=20000)
+
+
+def theory(a):
+    g = jc.solve_gas(jnp.asarray(a), alpha=ALPHA)
+    i = jc.solve_impurity(jnp.asarray(a), alpha=ALPHA, mass_ratio=2.0)
+    return {k: np.asarray(getattr(g, k)) for k in ("gamma", "eta", "N", "M", "Pyy")} | {"chi": np.asarray(i.chi)}
+
+
+def widths(lengths, targets, cells_per_unit, vx, vy):
+    rows = []
+    widest = None
+    for L in lengths:
+        d = disc_for(L, cells_per_unit, vx, vy)
+        # scan: a grows with U at fixed L; the DSMC channels give a ≈ 1.06 at (20, 8), 1.5 at (34, 5)
+        U0 = np.array([1.2, 2.2, 3.4, 5.0]) * 2.0 * L * (8.0 / L) ** 0.35
+        r0 = kinetic.solve_couette(alpha=ALPHA, wall_speed=list(U0), length=L, mass_ratio=2.0, discretisation=d,
+                                   error_estimate=False)
+        a0 = np.asarray(r0.a)
+        order = np.argsort(a0)
+        U1 = [float(np.exp(np.interp(t, a0[order], np.log(U0[order])))) for t in targets]
+        r = kinetic.solve_couette(alpha=ALPHA, wall_speed=U1, length=L, mass_ratio=2.0, discretisation=d,
+                                  error_estimate=True)
+        th = theory(np.asarray(r.a))
+        for j, t in enumerate(targets):
+            row = dict(target=t, length=L, mean_free_paths=L / 2 ** 0.5, wall_speed=U1[j], cells=d.cells,
+                       a=float(r.a[j]), sweeps=int(r.info["iterations"][j]),
+                       extrapolated=not (a0.min() <= t <= a0.max()))
+            for k in ("gamma", "eta", "N", "M", "chi"):
+                v, e, tv = float(np.asarray(getattr(r, k))[j]), float(np.asarray(getattr(r, k + "_err"))[j]), float(th[k][j])
+                row[k], row[k + "_err"], row[k + "_theory"], row[k + "_dev"] = v, e, tv, v / tv - 1
+            rows.append(row)
+            print(f"  a -> {t}: L = {L:g} ({L / 2 ** 0.5:.1f} mfp), U_w = {U1[j]:.2f}, a = {row['a']:.4f}: "
+                  + ", ".join(f"{k} {row[k + '_dev']:+.2e} (±{abs(row[k + '_err'] / row[k]):.0e})"
+                              for k in ("gamma", "eta", "N", "chi")), flush=True)
+        if widest is None or L > widest[0]:
+            widest = (L, r, 0)
+    print("\n| target a | length (mfp) | U_w | a | γ − γ_th (rel.) | η* | N | χ (μ = 2) | disc. err γ |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for w in rows:
+        print(f"| {w['target']} | {w['length']:g} ({w['mean_free_paths']:.1f}) | {w['wall_speed']:.1f} | {w['a']:.4f} | "
+              f"{w['gamma_dev']:+.2e} | {w['eta_dev']:+.2e} | {w['N_dev']:+.2e} | {w['chi_dev']:+.2e} | "
+              f"{abs(w['gamma_err'] / w['gamma']):.0e} |")
+    for t in targets:
+        for tol in (1e-2, 1e-3):
+            ok = [w["length"] for w in rows if w["target"] == t and
+                  max(abs(w[k + "_dev"]) for k in ("gamma", "eta", "N", "chi")) <= tol]
+            print(f"  a ≈ {t}: all of γ, η*, N, χ within {tol:g} of the theory from length "
+                  f"{min(ok) if ok else 'beyond ' + str(max(lengths))}")
+    # the centre distribution of the widest channel at the first target
+    L, r, j = widest
+    dist = {}
+    for comp in ("x", "y"):
+        c, phi = r.marginal(0.0, component=comp, member=j)
+        keep = np.abs(c) < 4
+        th = np.asarray(jc.velocity_marginal(jnp.asarray(c[keep]), component=comp, a=float(r.a[j]), alpha=ALPHA))
+        dist[comp] = float(np.max(np.abs(phi[keep] - th)) / np.max(th))
+        print(f"  centre marginal phi_{comp} at length {L:g}, a = {float(r.a[j]):.4f}: max |solver - theory| / max "
+              f"= {dist[comp]:.2e}")
+    return rows, dist
+
+
+def dsmc_states(cells, vx, vy):
+    pts = json.loads(figures.CACHE_FILE.read_text())["points"]
+    runs = [tuple(r) for r in figures.DSMC_RUNS]
+    d = kinetic.Discretisation(cells=cells, vx=vx, vy=vy, cluster=6.0)
+    r = kinetic.solve_couette(alpha=ALPHA, wall_speed=[u for u, _ in runs], length=[L for _, L in runs],
+                              mass_ratio=list(figures.MASS_RATIOS), discretisation=d, error_estimate=True)
+    keys = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
+    rows = []
+    print("\n| U_w, L | μ | " + " | ".join(keys) + " |")
+    print("|---|---|" + "---|" * len(keys))
+    for p in pts:
+        i = runs.index((p["U_w"], p["L_sim"]))
+        j = list(figures.MASS_RATIOS).index(p["mu"])
+        row = dict(U_w=p["U_w"], L_sim=p["L_sim"], mu=p["mu"])
+        cells_ = []
+        for k in keys:
+            v = np.asarray(getattr(r, k))[i]
+            v = float(v[j]) if v.ndim else float(v)
+            row[k], row[k + "_dsmc"], row[k + "_dsmc_err"] = v, p[k], p[k + "_err"]
+            row[k + "_pull"] = (p[k] - v) / p[k + "_err"]
+            cells_.append(f"{v:.4g} vs {p[k]:.4g}±{p[k + '_err']:.2g} ({row[k + '_pull']:+.1f}σ)")
+        rows.append(row)
+        print(f"| {p['U_w']:g}, {p['L_sim']:g} | {p['mu']:g} | " + " | ".join(cells_) + " |")
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--widths", action="store_true")
+    ap.add_argument("--dsmc", action="store_true")
+    ap.add_argument("--lengths", default="4,6,8,12,16,24")
+    ap.add_argument("--targets", default="1.2,1.6")
+    ap.add_argument("--cells-per-unit", type=float, default=12.5)
+    ap.add_argument("--vx", type=int, default=40)
+    ap.add_argument("--vy", type=int, default=40)
+    args = ap.parse_args()
+    print(machine_line(), flush=True)
+    out = {}
+    if args.widths:
+        rows, dist = widths([float(v) for v in args.lengths.split(",")], [float(v) for v in args.targets.split(",")],
+                            args.cells_per_unit, args.vx, args.vy)
+        common.write_rows(rows, "benchmarks/results/kinetic_widths.csv", distribution=dist, vx=args.vx, vy=args.vy)
+        out["widths"] = rows
+    if args.dsmc:
+        rows = dsmc_states(100, args.vx, args.vy)
+        common.write_rows(rows, "benchmarks/results/kinetic_vs_dsmc.csv", vx=args.vx, vy=args.vy)
+
+
+if __name__ == "__main__":
+    main()
