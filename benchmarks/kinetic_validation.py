@@ -94,13 +94,26 @@ def widths(lengths, targets, cells_per_unit, vx, vy):
     return rows, dist
 
 
-def dsmc_states(cells, vx, vy):
+def dsmc_states(cells, vx, vy, from_cache=False):
+    """Solver vs the shipped DSMC data at the six figure states: solved here, or read from the
+    shipped kinetic-solver lines (``from_cache``: their "dsmc_channels" line contains the six states)."""
     pts = json.loads(figures.CACHE_FILE.read_text())["points"]
     runs = [tuple(r) for r in figures.DSMC_RUNS]
-    d = kinetic.Discretisation(cells=cells, vx=vx, vy=vy, cluster=6.0)
-    r = kinetic.solve_couette(alpha=ALPHA, wall_speed=[u for u, _ in runs], length=[L for _, L in runs],
-                              mass_ratio=list(figures.MASS_RATIOS), discretisation=d, error_estimate=True)
     keys = ("a", "gamma", "eta", "N", "M", "chi", "eta1", "N1", "M1")
+    if from_cache:
+        lines, _ = figures.load_kinetic_lines()
+        kin = {(p["U_w"], p["L_sim"], p["mu"]): p for p in lines["dsmc_channels"]}
+
+        def value(i, j, k):
+            return kin[runs[i] + (float(figures.MASS_RATIOS[j]),)][k]
+    else:
+        d = kinetic.Discretisation(cells=cells, vx=vx, vy=vy, cluster=6.0)
+        r = kinetic.solve_couette(alpha=ALPHA, wall_speed=[u for u, _ in runs], length=[L for _, L in runs],
+                                  mass_ratio=list(figures.MASS_RATIOS), discretisation=d, error_estimate=True)
+
+        def value(i, j, k):
+            v = np.asarray(getattr(r, k))[i]
+            return float(v[j]) if v.ndim else float(v)
     rows = []
     print("\n| U_w, L | μ | " + " | ".join(keys) + " |")
     print("|---|---|" + "---|" * len(keys))
@@ -110,8 +123,7 @@ def dsmc_states(cells, vx, vy):
         row = dict(U_w=p["U_w"], L_sim=p["L_sim"], mu=p["mu"])
         cells_ = []
         for k in keys:
-            v = np.asarray(getattr(r, k))[i]
-            v = float(v[j]) if v.ndim else float(v)
+            v = value(i, j, k)
             row[k], row[k + "_dsmc"], row[k + "_dsmc_err"] = v, p[k], p[k + "_err"]
             row[k + "_pull"] = (p[k] - v) / p[k + "_err"]
             cells_.append(f"{v:.4g} vs {p[k]:.4g}±{p[k + '_err']:.2g} ({row[k + '_pull']:+.1f}σ)")
@@ -124,6 +136,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--widths", action="store_true")
     ap.add_argument("--dsmc", action="store_true")
+    ap.add_argument("--from-cache", action="store_true",
+                    help="with --dsmc: the solver values of the shipped kinetic-solver lines (no solve)")
     ap.add_argument("--lengths", default="4,6,8,12,16,24")
     ap.add_argument("--targets", default="1.2,1.6")
     ap.add_argument("--cells-per-unit", type=float, default=12.5)
@@ -138,7 +152,7 @@ def main():
         common.write_rows(rows, "benchmarks/results/kinetic_widths.csv", distribution=dist, vx=args.vx, vy=args.vy)
         out["widths"] = rows
     if args.dsmc:
-        rows = dsmc_states(100, args.vx, args.vy)
+        rows = dsmc_states(100, args.vx, args.vy, from_cache=args.from_cache)
         common.write_rows(rows, "benchmarks/results/kinetic_vs_dsmc.csv", vx=args.vx, vy=args.vy)
 
 

@@ -141,3 +141,21 @@ def test_wall_asymmetry_leaves_the_bulk_relations():
         np.testing.assert_array_less(np.abs(r.chi / i - 1), 0.04)
     codes = [int(c) for c in hot.couette_class()]
     assert all(c in (0, 1) for c in codes)
+
+
+def test_custom_model_and_presets():
+    # a CustomModel with the "gk" laws is "gk" (its own compiled program: custom laws are static);
+    # "viscosity" runs in gk's program (rho is data) and heats more at the same wall speed
+    from jaxcouette.models import GK
+
+    custom = jc.CustomModel("gk-copy", lambda a: GK.z(a), lambda chi, **kw: GK.rates(chi, **kw))
+    d = kinetic.Discretisation(cells=24, vx=24, vy=12, tol=1e-12, fast_compile=True)
+    kw = dict(alpha=0.5, wall_speed=20.0, length=8.0, mass_ratio=[2.0, 1.0], discretisation=d, error_estimate=False)
+    gk = kinetic.solve_couette(**kw)
+    cu = kinetic.solve_couette(model=custom, **kw)
+    for k in ("a", "gamma", "eta"):
+        assert abs(getattr(cu, k) / getattr(gk, k) - 1) < 1e-10
+    np.testing.assert_allclose(cu.chi, gk.chi, rtol=1e-10)
+    vi = kinetic.solve_couette(model="viscosity", **kw)
+    assert vi.system.model == "viscosity" and abs(vi.chi[1] - 1) < 1e-12
+    assert not np.isclose(vi.gamma, gk.gamma)

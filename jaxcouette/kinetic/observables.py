@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._config import check_float64
-from ..models import get_model
+from ..models import model_laws
 from .program import Design, Physics, Start, solve_channel
 from .settings import Discretisation
 
@@ -70,8 +70,8 @@ def traced_start(u_walls, T_walls, length, K, S):
 
 
 @functools.lru_cache(maxsize=16)
-def _program(disc, model, bulk_fraction, centre_exclusion):
-    fn = functools.partial(solve_channel, disc=disc, model=model, bulk_fraction=bulk_fraction,
+def _program(disc, laws, bulk_fraction, centre_exclusion):
+    fn = functools.partial(solve_channel, disc=disc, laws=laws, bulk_fraction=bulk_fraction,
                            centre_exclusion=centre_exclusion, differentiable=True)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)))  # (compiler options: top-level jit only)
 
@@ -107,7 +107,7 @@ def bulk_observables(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None
     disc = DEFAULT if discretisation is None else discretisation
     if not isinstance(disc, Discretisation):
         raise ValueError(f"discretisation must be a kinetic.Discretisation, got {type(disc).__name__}")
-    mdl = get_model(model)
+    laws, rho = model_laws(model)
     U = jnp.atleast_1d(jnp.asarray(wall_speed, dtype=float))
     if U.ndim != 1:
         raise ValueError(f"wall_speed must be a number or a 1-d array, got shape {U.shape}")
@@ -133,14 +133,14 @@ def bulk_observables(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None
     u_walls = jnp.stack([-0.5 * U, 0.5 * U], -1)
     T_walls = jnp.broadcast_to(Tw, (E, 2))
     rep = lambda v: jnp.broadcast_to(v, (E,) + jnp.shape(v))  # noqa: E731
-    phys = Physics(rep(al), rep(L), u_walls, T_walls, rep(mu), rep(om), rep(a12))
+    phys = Physics(rep(al), rep(L), u_walls, T_walls, rep(mu), rep(om), rep(a12), jnp.full((E,), rho))
     if design is None:
         design = traced_design(u_walls, T_walls, S)
     if start is None:
         start = traced_start(u_walls, T_walls, L, disc.cells, S)
     design = jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(jnp.asarray(x, dtype=float)), design)
     start = jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(jnp.asarray(x, dtype=float)), start)
-    sol = _program(disc, mdl, float(bulk_fraction), float(centre_exclusion))(phys, design, start,
+    sol = _program(disc, laws, float(bulk_fraction), float(centre_exclusion))(phys, design, start,
                                                                              jnp.asarray(disc.tol, dtype=float))
     chi = sol.fields.get("chi") if S else None
     if chi is not None and scalar_tracer:
@@ -162,5 +162,5 @@ def design_for(wall_speed, *, length, alpha, alpha12=None, mass_ratio=None, size
     sysm, phys, _ = physics_of(alpha=float(alpha), wall_speed=U, length=float(length),
                                wall_temperature=float(wall_temperature), mass_ratio=mass_ratio, size_ratio=size_ratio,
                                alpha12=alpha12, model=model)
-    design, start = pilot_design(disc, phys, get_model(sysm.model))
+    design, start = pilot_design(disc, phys, model_laws(sysm.model)[0])
     return design, start

@@ -4,7 +4,9 @@ r"""The compiled steady solve of one channel: the gas, then every tracer species
 
 Inputs are pytrees of data — :class:`Physics` (α, walls, length, tracer μ, ω, α12), :class:`Design`
 (the velocity ranges the grids are built for) and :class:`Start` (initial profiles) — and static
-settings (the :class:`~.settings.Discretisation`, the collision model, the bulk window).
+settings (the :class:`~.settings.Discretisation`, the collision laws
+(:class:`jaxcouette.models.Laws`, with the preset label ρ as data in :class:`Physics`), the bulk
+window).
 """
 from __future__ import annotations
 
@@ -25,7 +27,8 @@ __all__ = ["Physics", "Design", "Start", "Solution", "solve_channel", "grids_of"
 class Physics(NamedTuple):
     """One channel: gas restitution ``alpha``, ``length``, wall x-velocities ``u_walls`` (2,) and
     temperatures ``T_walls`` (2,) (lower, upper); tracer ``mass_ratio``, ``size_ratio``,
-    ``alpha12`` (S,) (S = 0: gas only)."""
+    ``alpha12`` (S,) (S = 0: gas only); ``rho``: the preset-family label of the collision laws
+    (:func:`jaxcouette.models.model_laws`: data, so every preset runs in one program)."""
 
     alpha: Any
     length: Any
@@ -34,6 +37,7 @@ class Physics(NamedTuple):
     mass_ratio: Any
     size_ratio: Any
     alpha12: Any
+    rho: Any = 1.0
 
 
 class Design(NamedTuple):
@@ -81,7 +85,7 @@ def grids_of(design, physics, disc):
     return jax.vmap(one)(masses, design.T_lo, design.T_hi), masses
 
 
-def solve_channel(physics, design, start, tol, *, disc, model, bulk_fraction=0.5, centre_exclusion=0.2,
+def solve_channel(physics, design, start, tol, *, disc, laws, bulk_fraction=0.5, centre_exclusion=0.2,
                   differentiable=False):
     """The steady state of the gas and its tracers in one channel, and their bulk fields
     (:mod:`.reduce`): a :class:`Solution`. The gas and the tracers are iterated together
@@ -93,13 +97,13 @@ def solve_channel(physics, design, start, tol, *, disc, model, bulk_fraction=0.5
     L = physics.length
     geom = Geometry(L, L / K, Walls(physics.u_walls, physics.T_walls))
     grids, masses = grids_of(design, physics, disc)
-    z = model.z(physics.alpha)
+    z = laws.z(physics.alpha, physics.rho)
     mu = jnp.concatenate([jnp.ones((1,)), jnp.asarray(physics.mass_ratio, float)])
     om = jnp.concatenate([jnp.ones((1,)), jnp.asarray(physics.size_ratio, float)])
     a12 = jnp.concatenate([jnp.reshape(physics.alpha, (1,)), jnp.asarray(physics.alpha12, float)])
 
     def rates(chi, s):
-        r = model.rates(chi, alpha=physics.alpha, alpha12=a12[s], mass_ratio=mu[s], size_ratio=om[s])
+        r = laws.rates(chi, physics.rho, alpha=physics.alpha, alpha12=a12[s], mass_ratio=mu[s], size_ratio=om[s])
         return r[0], r[1]
 
     S = physics.mass_ratio.shape[-1]

@@ -23,7 +23,7 @@ import numpy as np
 
 from .._config import check_float64
 from .._validate import scalar, show
-from ..models import get_model
+from ..models import model_laws
 from ..system import System
 from .program import Design, Physics, Start, solve_channel
 from .reduce import GAS_FIELDS, IMPURITY_FIELDS
@@ -37,9 +37,9 @@ _CHECKS_TRACER = ("du_max", "n_ratio_spread", "chi_spread")
 
 
 @functools.lru_cache(maxsize=32)
-def compiled(disc, model, bulk_fraction, centre_exclusion):
+def compiled(disc, laws, bulk_fraction, centre_exclusion):
     """The jitted, member-vmapped :func:`~.program.solve_channel` for static settings."""
-    fn = functools.partial(solve_channel, disc=disc, model=model, bulk_fraction=bulk_fraction,
+    fn = functools.partial(solve_channel, disc=disc, laws=laws, bulk_fraction=bulk_fraction,
                            centre_exclusion=centre_exclusion)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, 0, None)), compiler_options=disc.compiler_options)
 
@@ -92,9 +92,10 @@ def physics_of(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0,
                                 (E, sysm.n_tracers))
     mu = np.broadcast_to(np.asarray([t.mass_ratio for t in sysm.tracers], float).reshape(1, -1), (E, sysm.n_tracers))
     om = np.broadcast_to(np.asarray([t.size_ratio for t in sysm.tracers], float).reshape(1, -1), (E, sysm.n_tracers))
+    _, rho = model_laws(sysm.model)
     phys = Physics(alpha=al_e, length=L_e, u_walls=np.stack([ulo, uhi], -1), T_walls=np.stack([tlo, thi], -1),
                    mass_ratio=np.ascontiguousarray(mu), size_ratio=np.ascontiguousarray(om),
-                   alpha12=np.ascontiguousarray(a12_e))
+                   alpha12=np.ascontiguousarray(a12_e), rho=np.full((E,), float(rho)))
     return sysm, phys, ensemble
 
 
@@ -170,10 +171,10 @@ def _covered(design, new):
                 and np.all(np.asarray(new.T_lo) >= np.asarray(design.T_lo)))
 
 
-def _run(phys, design, start, tol, disc, model, bulk_fraction, centre_exclusion):
+def _run(phys, design, start, tol, disc, laws, bulk_fraction, centre_exclusion):
     """The compiled program on every member, in calls of at most ``disc.members_per_call`` members
     (the last call padded with copies of its last member, so that every call has one shape)."""
-    fn = compiled(disc, model, float(bulk_fraction), float(centre_exclusion))
+    fn = compiled(disc, laws, float(bulk_fraction), float(centre_exclusion))
     E = int(np.shape(phys.alpha)[0])
     c = min(E, disc.members_per_call)
     outs = []
@@ -188,7 +189,7 @@ def _run(phys, design, start, tol, disc, model, bulk_fraction, centre_exclusion)
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
 
 
-def pilot_design(disc, phys, model, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label=""):
+def pilot_design(disc, phys, laws, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label=""):
     """Velocity-grid design and initial profiles from pilot solve(s) on the grid sizes of ``disc``
     (see the module): ``(design, start)``; a pilot whose grid did not cover the ranges it found
     is repeated on the new ranges (at most 3 pilots)."""
@@ -198,7 +199,7 @@ def pilot_design(disc, phys, model, bulk_fraction=0.5, centre_exclusion=0.2, pro
     design = heuristic_design(phys)
     start = _heuristic_start(phys, K)
     for pilots in range(1, 4):
-        pilot = _run(phys, design, start, disc.pilot_tol, disc, model, bulk_fraction, centre_exclusion)
+        pilot = _run(phys, design, start, disc.pilot_tol, disc, laws, bulk_fraction, centre_exclusion)
         new = _design_from(pilot, phys, disc.margin)
         start = _start_from(pilot, y, y)
         covered = _covered(design, new)
@@ -211,16 +212,16 @@ def pilot_design(disc, phys, model, bulk_fraction=0.5, centre_exclusion=0.2, pro
     return design, start
 
 
-def _solve_on(disc, phys, model, bulk_fraction, centre_exclusion, design=None, start=None, progress=False):
+def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, start=None, progress=False):
     """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, y)."""
     K = disc.cells
     y = centres(phys.length, K)
     t0 = time.perf_counter()
     if design is None:
-        design, start = pilot_design(disc, phys, model, bulk_fraction, centre_exclusion, progress=progress)
+        design, start = pilot_design(disc, phys, laws, bulk_fraction, centre_exclusion, progress=progress)
     elif start is None:
         start = _heuristic_start(phys, K)
-    sol = _run(phys, design, start, disc.tol, disc, model, bulk_fraction, centre_exclusion)
+    sol = _run(phys, design, start, disc.tol, disc, laws, bulk_fraction, centre_exclusion)
     return sol, design, time.perf_counter() - t0, y
 
 
@@ -271,7 +272,7 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
                                       wall_velocity_lower=wall_velocity_lower, wall_velocity_upper=wall_velocity_upper,
                                       mass_ratio=mass_ratio, size_ratio=size_ratio, alpha12=alpha12, model=model,
                                       system=system)
-    mdl = get_model(sysm.model)
+    mdl, _ = model_laws(sysm.model)
     E = phys.alpha.shape[0]
     if progress:
         print(f"[kinetic] {E} channel(s), {sysm.n_tracers} tracer species, grid {disc.cells} cells x "
