@@ -79,14 +79,42 @@ def dsmc_time(particles, steps):
                 chi_err=float(m.chi_err), particles=particles, steps=steps, load=os.getloadavg()[0])
 
 
+def report_dsmc(dsmc_row, rows, args):
+    g, ge, c, ce = dsmc_row["gamma"], dsmc_row["gamma_err"], dsmc_row["chi"], dsmc_row["chi_err"]
+    print(f"\nDSMC B2, {args.dsmc_particles} particles/species, {args.dsmc_steps} steps: {dsmc_row['seconds']:.1f} s "
+          f"(load {dsmc_row['load']:.1f}); gamma = {g:.5f} ± {ge:.5f} ({ge / g:.1e}), chi = {c:.4f} ± {ce:.4f} "
+          f"({ce / c:.1e})")
+    for eps in (1e-2, 3e-3, 1e-3):
+        tg = dsmc_row["seconds"] * (ge / (eps * g)) ** 2
+        tc = dsmc_row["seconds"] * (ce / (eps * c)) ** 2
+        kin = [r for r in rows if r["gamma_relerr"] <= eps]
+        kc = [r for r in rows if r["chi_relerr"] <= eps]
+        print(f"  relative error {eps:g}: DSMC {tg:.3g} s (gamma), {tc:.3g} s (chi) (statistics only); solver "
+              f"{min((r['seconds'] for r in kin), default=float('nan')):.3g} s (gamma), "
+              f"{min((r['seconds'] for r in kc), default=float('nan')):.3g} s (chi)")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-dsmc", action="store_true")
     ap.add_argument("--dsmc-particles", type=int, default=10_000)
     ap.add_argument("--dsmc-steps", type=int, default=4000)
+    ap.add_argument("--dsmc-only", action="store_true",
+                    help="only the DSMC run, against the grid study stored in benchmarks/results/kinetic_accuracy.csv")
     args = ap.parse_args()
     print(machine_line(), flush=True)
+    if args.dsmc_only:
+        import csv
+        import json
+
+        with open("benchmarks/results/kinetic_accuracy.csv") as f:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        ref = json.load(open("benchmarks/results/kinetic_accuracy.json"))["settings"]["reference"]
+        d = dsmc_time(args.dsmc_particles, args.dsmc_steps)
+        report_dsmc(d, rows, args)
+        common.write_rows([d], "benchmarks/results/kinetic_accuracy_dsmc.csv", reference=ref)
+        return
     rows = []
     for d in grids(args.quick):
         r = solve(d)
@@ -111,18 +139,7 @@ def main():
     dsmc_row = None
     if not args.no_dsmc:
         dsmc_row = dsmc_time(args.dsmc_particles, args.dsmc_steps)
-        g, ge, c, ce = dsmc_row["gamma"], dsmc_row["gamma_err"], dsmc_row["chi"], dsmc_row["chi_err"]
-        print(f"\nDSMC B2, {args.dsmc_particles} particles/species, {args.dsmc_steps} steps: {dsmc_row['seconds']:.1f} s "
-              f"(load {dsmc_row['load']:.1f}); gamma = {g:.5f} ± {ge:.5f} ({ge / g:.1e}), chi = {c:.4f} ± {ce:.4f} "
-              f"({ce / c:.1e})")
-        for eps in (1e-2, 3e-3, 1e-3):
-            tg = dsmc_row["seconds"] * (ge / (eps * g)) ** 2
-            tc = dsmc_row["seconds"] * (ce / (eps * c)) ** 2
-            kin = [r for r in rows if r["gamma_relerr"] <= eps]
-            kc = [r for r in rows if r["chi_relerr"] <= eps]
-            print(f"  relative error {eps:g}: DSMC {tg:.3g} s (gamma), {tc:.3g} s (chi); solver "
-                  f"{min((r['seconds'] for r in kin), default=float('nan')):.3g} s (gamma), "
-                  f"{min((r['seconds'] for r in kc), default=float('nan')):.3g} s (chi)")
+        report_dsmc(dsmc_row, rows, args)
     common.write_rows(rows, "benchmarks/results/kinetic_accuracy.csv", state=STATE, reference=ref, dsmc=dsmc_row,
                       quick=args.quick)
 

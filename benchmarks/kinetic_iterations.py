@@ -1,10 +1,11 @@
 """Sweeps of the kinetic solver's steady iteration vs channel length, and the ensemble (vmap) program
 vs one solve per wall speed (issue 26).
 
-* Iterations: gas only, α = 0.5 "gk", the cell width fixed (Δy = 0.08, as 100 cells at length 8)
-  and U_w = 2.5 L (a ≈ 1 at length 8), lengths 8…64, Anderson windows 8 and 20; tolerance 1e-10.
-  The slow modes of the sweep are hydrodynamic (shear and heat diffusion across the channel), so
-  the count grows with the width.
+* Iterations: gas only, α = 0.5 "gk", the cell width fixed (Δy = 0.08, as 100 cells at length 8),
+  B2's wall speed U_w = 20 (T_w = 1; the same velocity grid for every length), lengths 8…64
+  (a falls with the width: 1.06 at 8, below a_th from ~12 on), Anderson windows 8 and 20;
+  tolerance 1e-10. The slow modes of the sweep are hydrodynamic (shear and heat diffusion across
+  the channel), so the count grows with the width.
 * Ensemble: four wall speeds at length 8 in one ``vmap``-ed program vs four separate solves.
 
     python benchmarks/kinetic_iterations.py [--lengths 8,16,32,64] [--windows 8,20] [--vx 24 --vy 16]
@@ -29,8 +30,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--lengths", default="8,16,32,64")
     ap.add_argument("--windows", default="8,20")
-    ap.add_argument("--vx", type=int, default=24)
-    ap.add_argument("--vy", type=int, default=16)
+    ap.add_argument("--vx", type=int, default=32)
+    ap.add_argument("--vy", type=int, default=24)
     ap.add_argument("--no-ensemble", action="store_true")
     args = ap.parse_args()
     print(machine_line(), flush=True)
@@ -40,7 +41,7 @@ def main():
             K = int(round(12.5 * L / 4)) * 4
             disc = kinetic.Discretisation(cells=K, vx=args.vx, vy=args.vy, anderson=m, max_iter=20000, cluster=6.0)
             t0 = time.perf_counter()
-            r = kinetic.solve_couette(alpha=0.5, wall_speed=2.5 * L, length=L, discretisation=disc, error_estimate=False)
+            r = kinetic.solve_couette(alpha=0.5, wall_speed=20.0, length=L, discretisation=disc, error_estimate=False)
             dt = time.perf_counter() - t0
             row = dict(window=m, length=L, mean_free_paths=L / 2 ** 0.5, cells=K, sweeps=int(r.info["iterations"][0]),
                        residual=float(r.info["residual"][0]), a=float(r.a), gamma=float(r.gamma), seconds=dt,

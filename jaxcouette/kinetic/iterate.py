@@ -62,8 +62,9 @@ def anderson(phi, x0, *, m=8, tol=1e-10, max_iter=2000, regularisation=1e-12, re
         g = phi(x.reshape(shape)).reshape(-1)
         f = g - x
         res = _norm(f) / jnp.maximum(_norm(x), 1e-300)
+        res = jnp.where(jnp.isfinite(res) & (res >= 0), res, jnp.inf)
         first = s["k"] == 0
-        blown = ~first & (~jnp.isfinite(res) | (res > restart_growth * s["best_res"]))
+        blown = ~first & (res > restart_growth * s["best_res"])
         better = res < s["best_res"]
         best_x = jnp.where(better, x, s["best_x"])
         best_g = jnp.where(better, g, s["best_g"])

@@ -100,13 +100,16 @@ def physics_of(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0,
 
 
 def heuristic_design(phys):
-    """Generous velocity ranges for the pilot solve, per member: flow velocities between the walls,
-    temperatures from min T_w / 2 to max T_w + (ΔU)²/24 (tracers: the same, per unit mass)."""
+    """Velocity ranges for the first pilot solve, per member: flow velocities between the walls,
+    temperatures from min T_w / 2 to 1.5 (max T_w + ΔU²/(24 max(1, (L/4)^1.3))) — viscous heating
+    against the walls' cooling: within a factor 1.3 of the hottest cell of the solutions at
+    U_w/T_w^½ = 10…80, L = 4…32 (a pilot that finds more is repeated on its ranges)."""
     u = np.asarray(phys.u_walls)
     T = np.asarray(phys.T_walls)
+    L = np.asarray(phys.length, dtype=float)
     dU = u[:, 1] - u[:, 0]
     lo = 0.5 * T.min(1)
-    hi = T.max(1) + dU ** 2 / 24.0
+    hi = 1.5 * (T.max(1) + dU ** 2 / (24.0 * np.maximum(1.0, (L / 4.0) ** 1.3)))
     S = phys.mass_ratio.shape[1]
     f = lambda v: np.repeat(v[:, None], S + 1, axis=1)  # noqa: E731
     return Design(u.min(1), u.max(1), f(lo), f(hi))
@@ -163,6 +166,22 @@ def _start_from(sol, y_from, y_to):
     else:
         T1 = np.zeros((n.shape[0], 0, n.shape[1]))
     return Start(n, ux, T, T1)
+
+
+def _check_resolution(design, phys, disc):
+    """Warn when the v_x spacing is more than twice the thermal speed of the coldest wall (the wall
+    emission is then not resolved: increase ``vx``)."""
+    import warnings
+
+    span = (np.asarray(design.u_hi) - np.asarray(design.u_lo)
+            + 2 * disc.cutoff * np.sqrt(np.asarray(design.T_hi)[:, 0]))
+    dv = span / (disc.vx - 1)
+    sw = np.sqrt(np.asarray(phys.T_walls).min(1))
+    if np.any(dv > 2 * sw):
+        i = int(np.argmax(dv / sw))
+        warnings.warn(f"vx = {disc.vx}: the v_x spacing {dv[i]:.3g} is {dv[i] / sw[i]:.1f} thermal speeds of the "
+                      f"coldest wall (member {i}); the wall emission is not resolved — increase vx to "
+                      f"~{int(np.ceil(span[i] / sw[i])) + 1}", stacklevel=3)
 
 
 def _covered(design, new):
@@ -222,6 +241,12 @@ def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, st
     elif start is None:
         start = _heuristic_start(phys, K)
     sol = _run(phys, design, start, disc.tol, disc, laws, bulk_fraction, centre_exclusion)
+    for _ in range(2):  # the final solution must lie inside the ranges its grids were built for
+        found = _design_from(sol, phys, 1.0)
+        if _covered(design, found):
+            break
+        design = _design_from(sol, phys, disc.margin)
+        sol = _run(phys, design, _start_from(sol, y, y), disc.tol, disc, laws, bulk_fraction, centre_exclusion)
     return sol, design, time.perf_counter() - t0, y
 
 
@@ -279,6 +304,7 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
               f"{disc.vx} v_x x {disc.vy} v_y", flush=True)
     t0 = time.perf_counter()
     sol, design, secs, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
+    _check_resolution(design, phys, disc)
     errs = None
     coarse_info = None
     if error_estimate:
