@@ -39,10 +39,19 @@ def main():
     ap.add_argument("--vx", type=int, default=32)
     ap.add_argument("--vy", type=int, default=32)
     ap.add_argument("--out", default="docs/kinetic_classes.png")
+    ap.add_argument("--plot-only", action="store_true", help="redraw from benchmarks/results/kinetic_classes.csv")
     args = ap.parse_args()
     print(machine_line(), flush=True)
     ratios = [float(v) for v in args.ratios.split(",")]
     speeds = [float(v) for v in args.speeds.split(",")]
+    if args.plot_only:
+        import csv
+
+        with open("benchmarks/results/kinetic_classes.csv") as f:
+            rows = [{k: (int(float(v)) if k in ("couette_class", "sweeps") else float(v)) for k, v in r.items()}
+                    for r in csv.DictReader(f)]
+        plot(rows, sorted({w["ratio"] for w in rows}), sorted({w["wall_speed"] for w in rows}), args.out)
+        return
     disc = kinetic.Discretisation(cells=args.cells, vx=args.vx, vy=args.vy, cluster=6.0)
     rows = []
     for R in ratios:
@@ -76,7 +85,7 @@ def main():
 
 def plot(rows, ratios, speeds, out):
     cp = jc.critical_point(alpha=ALPHA)
-    fig = new_figure((13, 4.3))
+    fig = new_figure((14, 4.6))
     ax0, ax1, ax2 = fig.subplots(1, 3)
     colors = ["tab:red", "salmon", "tab:blue", "lightskyblue", "gray", "k"]
     short = ["γ>0, max inside", "γ>0, max outside", "γ<0, min inside", "γ<0, min outside", "γ=0 uniform",
@@ -93,13 +102,14 @@ def plot(rows, ratios, speeds, out):
             if w0["gamma"] * w1["gamma"] < 0:
                 u = w0["wall_speed"] + (w1["wall_speed"] - w0["wall_speed"]) * w0["gamma"] / (w0["gamma"] - w1["gamma"])
                 ax0.plot([u], [R], "k|", ms=14, mew=2)
-    ax0.set_xlabel(r"$U_w$ (wall speed)")
-    ax0.set_ylabel(r"$T_{w+}/T_{w-}$")
-    ax0.set_yscale("log")
+    ax0.set_xlabel(r"$U_w$ (wall speed; lower wall at $T_{w-}=1$)")
+    ax0.set_ylabel(r"$T_{w+}/T_{w-}$ (upper over lower wall temperature)")
     ax0.set_yticks(ratios)
     ax0.set_yticklabels([f"{r:g}" for r in ratios])
+    ax0.set_ylim(min(ratios) - 0.4, max(ratios) + 1.6)
+    ax0.set_xlim(0, max(speeds) * 1.05)
     ax0.set_title(r"Couette classes, $\alpha=0.5$, length 8 (|: $\gamma=0$)")
-    ax0.legend(fontsize=7, loc="upper left")
+    ax0.legend(fontsize=7, loc="upper center", ncol=2, frameon=True)
     a = np.linspace(float(cp.a_c) * 1.0005, max(w["a"] for w in rows) * 1.02, 200)
     g = np.asarray(jc.solve_gas(jnp.asarray(a), alpha=ALPHA).gamma)
     ch = np.asarray(jc.solve_impurity(jnp.asarray(a), alpha=ALPHA, mass_ratio=2.0).chi)

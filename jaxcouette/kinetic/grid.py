@@ -87,13 +87,48 @@ def cluster_parameter(ratio):
     return math.acosh(max(float(ratio), 1.0))
 
 
-def velocity_grid(nx, ny, *, u_lo, u_hi, T_lo, T_hi, mass=1.0, cutoff=6.0, cluster=None):
+def _log_cosh(x):
+    ax = jnp.abs(x)
+    return ax + jnp.log1p(jnp.exp(-2.0 * ax)) - math.log(2.0)
+
+
+def band_grid(n, *, lo, hi, band_lo, band_hi, s_fine, s_coarse, edge):
+    """Nodes and weights of a v_x grid on [lo, hi] whose node density is 1/s_coarse outside the band
+    [band_lo, band_hi] and 1/s_fine inside it (smooth tanh edges of width ``edge``): the midpoint rule
+    in ξ(v) = ∫ρ dv, ρ(v) = 1/s_coarse + (1/s_fine − 1/s_coarse) S(v), with ξ in closed form (log cosh)
+    and the nodes ξ(v_j) = (j + ½) ξ(hi)/n found by bisection; w_j = (ξ(hi)/n)/ρ(v_j). Smooth map:
+    spectrally accurate for smooth integrands; s_fine = s_coarse gives the uniform midpoint grid."""
+    c = 1.0 / s_fine - 1.0 / s_coarse
+
+    def rho(v):
+        return 1.0 / s_coarse + 0.5 * c * (jnp.tanh((v - band_lo) / edge) - jnp.tanh((v - band_hi) / edge))
+
+    def xi(v):
+        part = lambda b: _log_cosh((v - b) / edge) - _log_cosh((lo - b) / edge)  # noqa: E731
+        return (v - lo) / s_coarse + 0.5 * c * edge * (part(band_lo) - part(band_hi))
+
+    total = xi(hi)
+    target = (jnp.arange(n) + 0.5) * total / n
+    a = jnp.full((n,), 1.0) * lo
+    b = jnp.full((n,), 1.0) * hi
+    for _ in range(64):
+        m = 0.5 * (a + b)
+        below = xi(m) < target
+        a = jnp.where(below, m, a)
+        b = jnp.where(below, b, m)
+    v = 0.5 * (a + b)
+    return v, (total / n) / rho(v)
+
+
+def velocity_grid(nx, ny, *, u_lo, u_hi, T_lo, T_hi, mass=1.0, cutoff=6.0, cluster=None, band=None):
     """A :class:`VelocityGrid` for a species of mass ``mass`` whose flow velocity lies in
     [u_lo, u_hi] and temperature in [T_lo, T_hi] (``ny`` even: ny/2 nodes per half-range).
 
-    ``cluster``: the ratio of the v_y spacing at the edge to that at v_y = 0 (None: the thermal-speed
-    ratio (T_hi/T_lo)^{1/2}, at least 1.5). The ranges may be traced values (the node arrays are
-    data); ``nx``, ``ny``, ``cutoff`` and ``cluster`` are static."""
+    ``cluster``: the ratio of the v_y spacing at the edge to that at v_y = 0. ``band``: None for
+    uniform v_x nodes, or ``(k, r)``: :func:`band_grid` with the fine band [u_lo − kσ_lo, u_hi + kσ_lo]
+    (where the coldest distributions, the walls' emission among them, can sit) and the spacing
+    outside it r = min((T_hi/T_lo)^{1/2}, ``r``) times the spacing inside. The ranges may be traced
+    values (the node arrays are data); ``nx``, ``ny``, ``cutoff``, ``cluster``, ``band`` are static."""
     if ny % 2 or ny < 4:
         raise ValueError(f"vy (velocity nodes in v_y) must be an even integer >= 4, got {ny}")
     if nx < 4:
@@ -101,9 +136,16 @@ def velocity_grid(nx, ny, *, u_lo, u_hi, T_lo, T_hi, mass=1.0, cutoff=6.0, clust
     s_hi = jnp.sqrt(jnp.asarray(T_hi, float) / mass)
     lo = jnp.asarray(u_lo, float) - cutoff * s_hi
     hi = jnp.asarray(u_hi, float) + cutoff * s_hi
-    dx = (hi - lo) / (nx - 1)
-    vx = lo + dx * jnp.arange(nx)
-    wx = jnp.full((nx,), 1.0) * dx
+    if band is None:
+        dx = (hi - lo) / (nx - 1)
+        vx = lo + dx * jnp.arange(nx)
+        wx = jnp.full((nx,), 1.0) * dx
+    else:
+        k, rmax = band
+        s_lo = jnp.sqrt(jnp.asarray(T_lo, float) / mass)
+        ratio = jnp.clip(s_hi / s_lo, 1.0, rmax)
+        vx, wx = band_grid(nx, lo=lo, hi=hi, band_lo=jnp.asarray(u_lo, float) - k * s_lo,
+                           band_hi=jnp.asarray(u_hi, float) + k * s_lo, s_fine=1.0, s_coarse=ratio, edge=s_lo)
     nh = ny // 2
     if cluster is None:
         raise ValueError("cluster: give the v_y spacing ratio (see kinetic.Discretisation)")

@@ -80,7 +80,7 @@ def grids_of(design, physics, disc):
 
     def one(m, tl, th):
         return velocity_grid(disc.vx, disc.vy, u_lo=design.u_lo, u_hi=design.u_hi, T_lo=tl, T_hi=th, mass=m,
-                             cutoff=disc.cutoff, cluster=disc.cluster)
+                             cutoff=disc.cutoff, cluster=disc.cluster, band=disc.vx_band)
 
     return jax.vmap(one)(masses, design.T_lo, design.T_hi), masses
 

@@ -28,6 +28,10 @@ class Discretisation:
             sinh map of :func:`~jaxcouette.kinetic.grid.velocity_grid`.
         cutoff: velocity range in thermal speeds (T_hi/m)^{1/2} of the hottest cell.
         cluster: ratio of the v_y spacing at the edge of the grid to that at v_y = 0.
+        vx_band: None (uniform v_x nodes) or (k, r): v_x nodes dense in the band of flow velocities
+            widened by k thermal speeds of the coldest temperature (walls included) — where the cold
+            distributions sit — and up to r times sparser in the hot tails outside it
+            (:func:`~jaxcouette.kinetic.grid.band_grid`).
         tol: iteration tolerance, max|Φ(X) − X| ≤ tol · max|X| (relative sweep residual).
         max_iter: sweep budget of one steady solve.
         anderson: Anderson window (differences kept).
@@ -51,6 +55,7 @@ class Discretisation:
     vy: int = 56
     cutoff: float = 6.0
     cluster: float = 6.0
+    vx_band: tuple = None
     tol: float = 1e-10
     max_iter: int = 3000
     anderson: int = 8
@@ -71,6 +76,11 @@ class Discretisation:
             raise ValueError(f"vy must be an even integer >= 4 (vy/2 nodes per half-range), got {show(self.vy)}")
         scalar("cutoff", self.cutoff, 3.0)
         scalar("cluster", self.cluster, 1.0)
+        if self.vx_band is not None:
+            if not (isinstance(self.vx_band, tuple) and len(self.vx_band) == 2):
+                raise ValueError(f"vx_band must be None or a pair (k, r), got {show(self.vx_band)}")
+            scalar("vx_band[0]", self.vx_band[0], 0.0, lo_open=True)
+            scalar("vx_band[1]", self.vx_band[1], 1.0)
         scalar("tol", self.tol, 0.0, 1e-2, lo_open=True)
         scalar("max_iter", self.max_iter, 1, integer=True)
         scalar("anderson", self.anderson, 1, integer=True)
