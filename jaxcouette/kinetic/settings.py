@@ -28,10 +28,13 @@ class Discretisation:
             sinh map of :func:`~jaxcouette.kinetic.grid.velocity_grid`.
         cutoff: velocity range in thermal speeds (T_hi/m)^{1/2} of the hottest cell.
         cluster: ratio of the v_y spacing at the edge of the grid to that at v_y = 0.
-        vx_band: None (uniform v_x nodes) or (k, r): v_x nodes dense in the band of flow velocities
-            widened by k thermal speeds of the coldest temperature (walls included) — where the cold
-            distributions sit — and up to r times sparser in the hot tails outside it
-            (:func:`~jaxcouette.kinetic.grid.band_grid`).
+        vx_band: None (uniform v_x nodes) or (k, r) (default (4, 2.5)): v_x nodes dense in the band of
+            flow velocities widened by k thermal speeds of the coldest temperature (walls included) —
+            where the cold distributions, the walls' emission among them, sit — and up to r times
+            sparser in the hot tails outside it (:func:`~jaxcouette.kinetic.grid.band_grid`). With
+            uniform nodes a fast channel's heavy tracer is not resolved (at U_w = 40, length 4, 40
+            nodes: its χ 2.8 % high and the iteration stalls; with the band, 32 sweeps and χ within
+            the DSMC's error).
         tol: iteration tolerance, max|Φ(X) − X| ≤ tol · max|X| (relative sweep residual).
         max_iter: sweep budget of one steady solve.
         anderson: Anderson window (differences kept).
@@ -55,7 +58,7 @@ class Discretisation:
     vy: int = 56
     cutoff: float = 6.0
     cluster: float = 6.0
-    vx_band: tuple = None
+    vx_band: tuple = (4.0, 2.5)
     tol: float = 1e-10
     max_iter: int = 3000
     anderson: int = 8

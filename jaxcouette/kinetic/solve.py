@@ -168,20 +168,34 @@ def _start_from(sol, y_from, y_to):
     return Start(n, ux, T, T1)
 
 
-def _check_resolution(design, phys, disc):
-    """Warn when the v_x spacing is more than twice the thermal speed of the coldest wall (the wall
-    emission is then not resolved: increase ``vx``)."""
+def _check_resolution(sol, phys):
+    """Warn when, near the wall velocities, the v_x spacing of a species' grid exceeds twice the
+    thermal speed (T_w/m)^{1/2} of the coldest wall: the wall emission is then not resolved
+    (increase ``vx``)."""
     import warnings
 
-    span = (np.asarray(design.u_hi) - np.asarray(design.u_lo)
-            + 2 * disc.cutoff * np.sqrt(np.asarray(design.T_hi)[:, 0]))
-    dv = span / (disc.vx - 1)
-    sw = np.sqrt(np.asarray(phys.T_walls).min(1))
-    if np.any(dv > 2 * sw):
-        i = int(np.argmax(dv / sw))
-        warnings.warn(f"vx = {disc.vx}: the v_x spacing {dv[i]:.3g} is {dv[i] / sw[i]:.1f} thermal speeds of the "
-                      f"coldest wall (member {i}); the wall emission is not resolved — increase vx to "
-                      f"~{int(np.ceil(span[i] / sw[i])) + 1}", stacklevel=3)
+    vx = np.asarray(sol.grids.vx)  # (E, 1 + S, nx)
+    masses = np.concatenate([np.ones((vx.shape[0], 1)), np.asarray(phys.mass_ratio, float)], 1)
+    sw = np.sqrt(np.asarray(phys.T_walls).min(1))[:, None] / np.sqrt(masses)  # (E, 1 + S)
+    uw = np.asarray(phys.u_walls)
+    worst = (0.0, 0, 0)
+    for e in range(vx.shape[0]):
+        for s_ in range(vx.shape[1]):
+            v = vx[e, s_]
+            near = np.zeros(v.size - 1, bool)
+            mid = 0.5 * (v[1:] + v[:-1])
+            for u in uw[e]:
+                near |= np.abs(mid - u) < 3 * sw[e, s_]
+            if near.any():
+                r = float(np.max(np.diff(v)[near]) / sw[e, s_])
+                if r > worst[0]:
+                    worst = (r, e, s_)
+    if worst[0] > 2.0:
+        r, e, s_ = worst
+        who = "the gas" if s_ == 0 else f"tracer {s_ - 1}"
+        warnings.warn(f"vx = {vx.shape[-1]}: near the wall velocities the v_x spacing of {who}'s grid is {r:.1f} "
+                      f"thermal speeds of the coldest wall (member {e}); the wall emission is not resolved — "
+                      f"increase vx", stacklevel=3)
 
 
 def _covered(design, new):
@@ -304,7 +318,7 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
               f"{disc.vx} v_x x {disc.vy} v_y", flush=True)
     t0 = time.perf_counter()
     sol, design, secs, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
-    _check_resolution(design, phys, disc)
+    _check_resolution(sol, phys)
     errs = None
     coarse_info = None
     if error_estimate:
