@@ -13,7 +13,7 @@ from jaxcouette.couette_classes import COUETTE_CLASSES, classify_couette
 from jaxcouette.dsmc.measure import GAS_FIELDS, IMPURITY_FIELDS
 from jaxcouette.kinetic.checks import balances
 
-TINY = kinetic.Discretisation(cells=24, vx=24, vy=12, tol=1e-12, fast_compile=True)
+TINY = kinetic.Discretisation(cells=24, vx=32, vy=12, tol=1e-12, fast_compile=True)
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +120,7 @@ def test_cli_prints_the_table_and_saves(b2, tmp_path, capsys):
     from jaxcouette import cli
 
     rc = cli.main(["kinetic", "--alpha", "0.5", "--wall-speed", "20", "--length", "8", "--mass-ratio", "2,1",
-                   "--cells", "24", "--vx", "24", "--vy", "12", "--tol", "1e-12", "--fast-compile",
+                   "--cells", "24", "--vx", "32", "--vy", "12", "--tol", "1e-12", "--fast-compile",
                    "--no-error-estimate", "--no-theory", "--out", str(tmp_path / "k")])  # the fixture's program
     assert rc == 0
     out = capsys.readouterr().out

@@ -16,7 +16,7 @@ from jaxcouette.kinetic.observables import bulk_observables, design_for
 
 pytestmark = pytest.mark.slow
 
-SMALL = kinetic.Discretisation(cells=24, vx=24, vy=12, tol=1e-13, gmres_tol=1e-12)
+SMALL = kinetic.Discretisation(cells=24, vx=32, vy=12, tol=1e-13, gmres_tol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +149,7 @@ def test_custom_model_and_presets():
     from jaxcouette.models import GK
 
     custom = jc.CustomModel("gk-copy", lambda a: GK.z(a), lambda chi, **kw: GK.rates(chi, **kw))
-    d = kinetic.Discretisation(cells=24, vx=24, vy=12, tol=1e-12, fast_compile=True)
+    d = kinetic.Discretisation(cells=24, vx=32, vy=12, tol=1e-12, fast_compile=True)
     kw = dict(alpha=0.5, wall_speed=20.0, length=8.0, mass_ratio=[2.0, 1.0], discretisation=d, error_estimate=False)
     gk = kinetic.solve_couette(**kw)
     cu = kinetic.solve_couette(model=custom, **kw)
