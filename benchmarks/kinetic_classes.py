@@ -52,7 +52,7 @@ def main():
                     for r in csv.DictReader(f)]
         plot(rows, sorted({w["ratio"] for w in rows}), sorted({w["wall_speed"] for w in rows}), args.out)
         return
-    disc = kinetic.Discretisation(cells=args.cells, vx=args.vx, vy=args.vy, cluster=6.0)
+    disc = kinetic.Discretisation(cells=args.cells, vx=args.vx, vy=args.vy)
     rows = []
     for R in ratios:
         r = kinetic.solve_couette(alpha=ALPHA, wall_speed=speeds, length=args.length, mass_ratio=2.0,

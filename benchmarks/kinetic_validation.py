@@ -1,14 +1,15 @@
 """Validation of the kinetic solver (issue 26) against the exact bulk theory and the DSMC.
 
-* ``--widths``: channels of increasing width at fixed shear rate (targets a ≈ 1.2 and 1.6): for every
-  length the wall speed is found by two vmap-ed rounds (a scan, then the interpolated wall speeds);
-  the bulk γ, η*, N, χ (μ = 2) are compared with the theory at the measured a (jc.solve_gas /
-  jc.solve_impurity): the table says how wide a channel must be for 1 % and 0.1 %. The centre
-  distribution of the widest channel at a ≈ 1.2 is compared with jc.velocity_marginal.
+* ``--widths``: channels of increasing width at fixed shear rate (targets a ≈ 0.82, 1.2, 1.6): for
+  every length the wall speed is found by a vmap-ed scan and log interpolation; the bulk γ, η*, N,
+  χ (μ = 2) are compared with the theory at the measured a (jc.solve_gas / jc.solve_impurity): the
+  table says how wide a channel must be for 1 % and 0.1 %. At fixed length a saturates as U_w
+  grows, so every a > a_th has a widest channel (reported as unreachable beyond). The centre
+  distribution of the widest channel of the first target is compared with jc.velocity_marginal.
 * ``--dsmc``: the six states of the seed figures (jaxcouette/figures.py DSMC_RUNS) against the shipped
   DSMC data set (jaxcouette/data/dsmc_cache.json): solver − DSMC in units of the DSMC's error bar.
 
-    python benchmarks/kinetic_validation.py [--widths] [--dsmc] [--lengths 4,6,8,12,16,24]
+    python benchmarks/kinetic_validation.py [--widths] [--dsmc [--from-cache]] [--plan "0.82:6,8,12;1.2:3,4,5"]
 """
 from __future__ import annotations
 
@@ -31,8 +32,8 @@ ALPHA = 0.5
 
 
 def disc_for(L, cells_per_unit, vx, vy):
-    K = max(40, int(round(cells_per_unit * L / 4)) * 4)
-    return kinetic.Discretisation(cells=K, vx=vx, vy=vy, cluster=6.0, max_iter=20000)
+    K = max(48, int(round(cells_per_unit * L / 4)) * 4)
+    return kinetic.Discretisation(cells=K, vx=vx, vy=vy, max_iter=20000)
 
 
 def theory(a):
@@ -41,56 +42,70 @@ def theory(a):
     return {k: np.asarray(getattr(g, k)) for k in ("gamma", "eta", "N", "M", "Pyy")} | {"chi": np.asarray(i.chi)}
 
 
-def widths(lengths, targets, cells_per_unit, vx, vy):
+def widths(plan, cells_per_unit, vx, vy, scan):
+    """For every (target a, lengths) of ``plan``: at each length the wall speed giving the target
+    (a vmap-ed scan over ``scan`` wall speeds, then the log-interpolated one), and the deviations
+    of the bulk γ, η*, N, χ (μ = 2) from the theory at the measured a. A target above the largest a
+    the scan reaches at that length is reported as unreachable (a saturates as U_w grows at fixed
+    length: a bulk with γ > 0 is at most O(γ^{-1/2}) mean free paths wide, docs/theory.md §3)."""
     rows = []
     widest = None
-    for L in lengths:
-        d = disc_for(L, cells_per_unit, vx, vy)
-        # scan: a grows with U at fixed L; the DSMC channels give a ≈ 1.06 at (20, 8), 1.5 at (34, 5)
-        U0 = np.array([1.2, 2.2, 3.4, 5.0]) * 2.0 * L * (8.0 / L) ** 0.35
-        r0 = kinetic.solve_couette(alpha=ALPHA, wall_speed=list(U0), length=L, mass_ratio=2.0, discretisation=d,
-                                   error_estimate=False)
-        a0 = np.asarray(r0.a)
-        order = np.argsort(a0)
-        U1 = [float(np.exp(np.interp(t, a0[order], np.log(U0[order])))) for t in targets]
-        r = kinetic.solve_couette(alpha=ALPHA, wall_speed=U1, length=L, mass_ratio=2.0, discretisation=d,
-                                  error_estimate=True)
-        th = theory(np.asarray(r.a))
-        for j, t in enumerate(targets):
-            row = dict(target=t, length=L, mean_free_paths=L / 2 ** 0.5, wall_speed=U1[j], cells=d.cells,
-                       a=float(r.a[j]), sweeps=int(r.info["iterations"][j]),
-                       extrapolated=not (a0.min() <= t <= a0.max()))
+    for t, lengths in plan:
+        for L in lengths:
+            d = disc_for(L, cells_per_unit, vx, vy)
+            r0 = kinetic.solve_couette(alpha=ALPHA, wall_speed=list(scan), length=L, mass_ratio=2.0, discretisation=d,
+                                       error_estimate=False)
+            a0 = np.asarray(r0.a)
+            if not a0.min() <= t <= a0.max():
+                print(f"  a -> {t}: L = {L:g}: unreachable with U_w in [{min(scan):g}, {max(scan):g}] "
+                      f"(a from {a0.min():.3f} to {a0.max():.3f})", flush=True)
+                rows.append(dict(target=t, length=L, mean_free_paths=L / 2 ** 0.5, reachable=False,
+                                 a_max=float(a0.max())))
+                continue
+            order = np.argsort(a0)
+            U1 = float(np.exp(np.interp(t, a0[order], np.log(np.asarray(scan)[order]))))
+            r = kinetic.solve_couette(alpha=ALPHA, wall_speed=U1, length=L, mass_ratio=2.0, discretisation=d,
+                                      error_estimate=True)
+            th = theory(np.asarray([r.a]))
+            prof = r.profile()
+            row = dict(target=t, length=L, mean_free_paths=L / 2 ** 0.5, reachable=True, wall_speed=U1, cells=d.cells,
+                       a=float(r.a), sweeps=int(r.info["iterations"][0]),
+                       T_centre_over_wall=float(np.max(prof["T"])))
             for k in ("gamma", "eta", "N", "M", "chi"):
-                v, e, tv = float(np.asarray(getattr(r, k))[j]), float(np.asarray(getattr(r, k + "_err"))[j]), float(th[k][j])
+                v, e, tv = float(getattr(r, k)), float(getattr(r, k + "_err")), float(th[k][0])
                 row[k], row[k + "_err"], row[k + "_theory"], row[k + "_dev"] = v, e, tv, v / tv - 1
             rows.append(row)
-            print(f"  a -> {t}: L = {L:g} ({L / 2 ** 0.5:.1f} mfp), U_w = {U1[j]:.2f}, a = {row['a']:.4f}: "
+            print(f"  a -> {t}: L = {L:g} ({L / 2 ** 0.5:.1f} mfp), U_w = {U1:.2f}, a = {row['a']:.4f}, "
+                  f"T_max/T_w = {row['T_centre_over_wall']:.2f}: "
                   + ", ".join(f"{k} {row[k + '_dev']:+.2e} (±{abs(row[k + '_err'] / row[k]):.0e})"
                               for k in ("gamma", "eta", "N", "chi")), flush=True)
-        if widest is None or L > widest[0]:
-            widest = (L, r, 0)
-    print("\n| target a | length (mfp) | U_w | a | γ − γ_th (rel.) | η* | N | χ (μ = 2) | disc. err γ |")
-    print("|---|---|---|---|---|---|---|---|---|")
+            if widest is None or (t == plan[0][0] and L > widest[0]):
+                widest = (L, r)
+    print("\n| target a | length (mfp) | U_w | a | T_max/T_w | γ/γ_th − 1 | η* | N | χ (μ = 2) | disc. err γ |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for w in rows:
+        if not w["reachable"]:
+            print(f"| {w['target']} | {w['length']:g} ({w['mean_free_paths']:.1f}) | — | max {w['a_max']:.3f} | | | | | | |")
+            continue
         print(f"| {w['target']} | {w['length']:g} ({w['mean_free_paths']:.1f}) | {w['wall_speed']:.1f} | {w['a']:.4f} | "
-              f"{w['gamma_dev']:+.2e} | {w['eta_dev']:+.2e} | {w['N_dev']:+.2e} | {w['chi_dev']:+.2e} | "
-              f"{abs(w['gamma_err'] / w['gamma']):.0e} |")
-    for t in targets:
+              f"{w['T_centre_over_wall']:.2f} | {w['gamma_dev']:+.2e} | {w['eta_dev']:+.2e} | {w['N_dev']:+.2e} | "
+              f"{w['chi_dev']:+.2e} | {abs(w['gamma_err'] / w['gamma']):.0e} |")
+    for t, _ in plan:
         for tol in (1e-2, 1e-3):
-            ok = [w["length"] for w in rows if w["target"] == t and
+            ok = [w["length"] for w in rows if w["target"] == t and w["reachable"] and
                   max(abs(w[k + "_dev"]) for k in ("gamma", "eta", "N", "chi")) <= tol]
             print(f"  a ≈ {t}: all of γ, η*, N, χ within {tol:g} of the theory from length "
-                  f"{min(ok) if ok else 'beyond ' + str(max(lengths))}")
-    # the centre distribution of the widest channel at the first target
-    L, r, j = widest
+                  f"{min(ok) if ok else '(none of those solved)'}")
     dist = {}
-    for comp in ("x", "y"):
-        c, phi = r.marginal(0.0, component=comp, member=j)
-        keep = np.abs(c) < 4
-        th = np.asarray(jc.velocity_marginal(jnp.asarray(c[keep]), component=comp, a=float(r.a[j]), alpha=ALPHA))
-        dist[comp] = float(np.max(np.abs(phi[keep] - th)) / np.max(th))
-        print(f"  centre marginal phi_{comp} at length {L:g}, a = {float(r.a[j]):.4f}: max |solver - theory| / max "
-              f"= {dist[comp]:.2e}")
+    if widest is not None:
+        L, r = widest
+        for comp in ("x", "y"):
+            c, phi = r.marginal(0.0, component=comp)
+            keep = np.abs(c) < 4
+            thv = np.asarray(jc.velocity_marginal(jnp.asarray(c[keep]), component=comp, a=float(r.a), alpha=ALPHA))
+            dist[comp] = float(np.max(np.abs(phi[keep] - thv)) / np.max(thv))
+            print(f"  centre marginal phi_{comp} at length {L:g}, a = {float(r.a):.4f}: max |solver - theory| / max "
+                  f"= {dist[comp]:.2e}")
     return rows, dist
 
 
@@ -107,7 +122,7 @@ def dsmc_states(cells, vx, vy, from_cache=False):
         def value(i, j, k):
             return kin[runs[i] + (float(figures.MASS_RATIOS[j]),)][k]
     else:
-        d = kinetic.Discretisation(cells=cells, vx=vx, vy=vy, cluster=6.0)
+        d = kinetic.Discretisation(cells=cells, vx=vx, vy=vy)
         r = kinetic.solve_couette(alpha=ALPHA, wall_speed=[u for u, _ in runs], length=[L for _, L in runs],
                                   mass_ratio=list(figures.MASS_RATIOS), discretisation=d, error_estimate=True)
 
@@ -138,17 +153,18 @@ def main():
     ap.add_argument("--dsmc", action="store_true")
     ap.add_argument("--from-cache", action="store_true",
                     help="with --dsmc: the solver values of the shipped kinetic-solver lines (no solve)")
-    ap.add_argument("--lengths", default="4,6,8,12,16,24")
-    ap.add_argument("--targets", default="1.2,1.6")
-    ap.add_argument("--cells-per-unit", type=float, default=12.5)
-    ap.add_argument("--vx", type=int, default=40)
-    ap.add_argument("--vy", type=int, default=40)
+    ap.add_argument("--plan", default="0.82:6,8,12,16,24;1.2:3,4,5,6,7;1.6:2.5,3,3.5,4",
+                    help="target a and its lengths: 't:L1,L2,...;t:...'")
+    ap.add_argument("--scan", default="10,20,40,80", help="wall speeds of the scan")
+    ap.add_argument("--cells-per-unit", type=float, default=15.0)
+    ap.add_argument("--vx", type=int, default=64)
+    ap.add_argument("--vy", type=int, default=48)
     args = ap.parse_args()
     print(machine_line(), flush=True)
     out = {}
     if args.widths:
-        rows, dist = widths([float(v) for v in args.lengths.split(",")], [float(v) for v in args.targets.split(",")],
-                            args.cells_per_unit, args.vx, args.vy)
+        plan = [(float(t), [float(v) for v in Ls.split(",")]) for t, Ls in (p.split(":") for p in args.plan.split(";"))]
+        rows, dist = widths(plan, args.cells_per_unit, args.vx, args.vy, [float(v) for v in args.scan.split(",")])
         common.write_rows(rows, "benchmarks/results/kinetic_widths.csv", distribution=dist, vx=args.vx, vy=args.vy)
         out["widths"] = rows
     if args.dsmc:
