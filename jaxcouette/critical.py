@@ -37,7 +37,8 @@ from ._config import is_concrete
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result
-from .roots import newton_bisect
+from .roots import regula_falsi
+from .system import resolve
 from .trace import a2_of_gamma, slope_at_threshold, threshold_a2
 
 __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_point", "critical_core",
@@ -46,7 +47,7 @@ __all__ = ["CriticalPoint", "threshold_shear", "threshold_slope", "critical_poin
 # Critical-point scan: geometric grid of gamma in [-G_MAX(z), -G_MIN].
 _SCAN_POINTS = 96
 _G_MIN = 1e-4
-_CRITICAL_NEWTON = 40  # iteration budget of the safeguarded Newton on ∂γ a² = 0 (or a² = 0)
+_CRITICAL_ITERATIONS = 40  # budget of the regula falsi on ∂γ a² = 0 (or a² = 0), after the two ends
 
 
 class CriticalPoint(NamedTuple):
@@ -96,19 +97,21 @@ def _search(z, rule):
     hi_zero = take(g_prev, k)
     hi_min = take(g_prev, jnp.maximum(k - 1, 0))
     hi_min = jnp.where(k >= 2, take(grid, jnp.maximum(k - 2, 0)), hi_min)
-    # One safeguarded Newton iteration serves both cases: on a² = 0 over its sign-change bracket
-    # (kind "zero"), or on the stationarity condition ∂γ a² = 0 over the bracket of the minimum
-    # (kind "min"; ∂γ a² < 0 below γ_c, > 0 above). Newton brings either to rounding level (a
-    # golden-section search on a² itself would stop at ~sqrt(eps) of a flat minimum).
+    # One root search serves both cases: on a² = 0 over its sign-change bracket (kind "zero"), or
+    # on the stationarity condition ∂γ a² = 0 over the bracket of the minimum (kind "min"; ∂γ a² < 0
+    # below γ_c, > 0 above), by regula falsi (Illinois): it needs ∂γ a² but not ∂²γ a² (a Newton
+    # iteration on ∂γ a² = 0 compiled a second-order copy of the Gaussian averages), brings either
+    # to rounding level (a golden-section search on a² itself would stop at ~sqrt(eps) of a flat
+    # minimum), and returns a² at the root from the same evaluation.
     hi = jnp.where(is_zero, hi_zero, hi_min)
     a2_fn = lambda g: a2_of_gamma(g, z, rule)  # noqa: E731
 
     def target(g):
         v, s = jax.jvp(a2_fn, (g,), (jnp.ones_like(g),))
-        return jnp.where(is_zero, v, s)
+        return jnp.where(is_zero, v, s), v
 
-    g_best = newton_bisect(target, lo, hi, 0.5 * (lo + hi), max_iter=_CRITICAL_NEWTON)
-    a2_best = jnp.where(is_zero, 0.0, a2_fn(g_best))
+    g_best, a2_best = regula_falsi(target, lo, hi, max_iter=_CRITICAL_ITERATIONS)
+    a2_best = jnp.where(is_zero, 0.0, a2_best)
     gc = jnp.where(found, g_best, -g_max)
     a2c = jnp.where(is_zero | ~found, 0.0, a2_best)
     elastic = z == 0
@@ -188,38 +191,43 @@ def critical_for(z, rule):
 
 
 # ----------------------------------------------------------------------------- public
-def threshold_shear(*, alpha=None, z=None, model="gk"):
+def threshold_shear(*, alpha=None, z=None, model=None, system=None):
     r"""Threshold shear rate :math:`a_{th} = [\tfrac32 z (1+z)^2]^{1/2}` (γ = 0, uniform shear flow).
 
     Args:
         alpha: restitution coefficient in (0, 1] (converted by ``model``), or
         z: ζ/ν >= 0 directly (exactly one of the two).
-        model: ``"gk"``, ``"viscosity"`` or a model object.
+        model: ``"gk"`` (default), ``"viscosity"`` or a model object.
+        system: a :class:`~jaxcouette.System` in place of the three (keywords given as well must
+            equal its values; :func:`jaxcouette.system.resolve`).
 
     Returns:
         Array of the shape of alpha/z; NaN for invalid values under ``jit``.
     """
+    alpha, z, model = resolve(system, "threshold_shear", alpha=alpha, z=z, model=model).values()
     zz = resolve_z(alpha, z, model, check=is_concrete(alpha, z))
     return jnp.sqrt(threshold_a2(zz))
 
 
-def threshold_slope(*, alpha=None, z=None, model="gk", rule="default"):
+def threshold_slope(*, alpha=None, z=None, model=None, rule="default", system=None):
     r""":math:`S_{th} = d(a^2)/d\gamma` at γ = 0 (= 5 at z = 0; docs/theory.md §5.3); arguments as
     :func:`threshold_shear`, ``rule`` the quadrature level."""
+    alpha, z, model = resolve(system, "threshold_slope", alpha=alpha, z=z, model=model).values()
     cache.configure()
     zz = resolve_z(alpha, z, model, check=is_concrete(alpha, z))
     return slope_at_threshold(zz, get_rule(rule))
 
 
-def critical_point(*, alpha=None, z=None, model="gk", rule="default"):
+def critical_point(*, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Threshold and critical point of the principal-value branch (docs/theory.md §6) as a
     :class:`CriticalPoint`.
 
     :math:`\gamma_c` is the first local minimum of :math:`a^2(\gamma)` for γ < 0; if :math:`a^2`
     reaches zero first (z < z* ≈ 0.0721), :math:`\gamma_c = \gamma_0` (the zero) and :math:`a_c = 0`.
     For z = 0 there is no γ < 0 branch: (0, 0). ``gamma_c`` and ``a_c`` are differentiable in
-    alpha/z (implicit rules of the module docstring). Arguments as :func:`threshold_shear`.
+    alpha/z (implicit rules of the module docstring). Arguments (``system`` too) as :func:`threshold_shear`.
     """
+    alpha, z, model = resolve(system, "critical_point", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(alpha, z)
     zz = resolve_z(alpha, z, model, check=concrete)

@@ -40,6 +40,7 @@ from .ffunctions import node_integrals
 from .models import resolve_z
 from .quadrature import get_rule
 from .result import Result, explain
+from .system import resolve
 from .roots import implicit_root, newton_bisect
 from .trace import a2_from_nodes, a2_nodes, a2_of_gamma, slope_at_threshold_closed, threshold_a2
 
@@ -51,7 +52,6 @@ __all__ = [
     "solve_gas",
     "gas_block",
     "gamma_root",
-    "gas_warm",
 ]
 
 
@@ -145,12 +145,13 @@ def rheology_core(gamma, a, z, rule, z_nonneg=False, heat=True):
     )
 
 
-def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
+def gas_rheology(gamma, *, a, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Reduced rheology (:class:`GasRheology`) at a given curvature γ and shear rate a, without
     imposing the trace condition (docs/theory.md §5.1, §5.4); on the solution curve of :func:`solve_gas`
-    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`;
-    γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
+    ``trace_residual`` is zero. ``alpha`` or ``z`` (with ``model``), or ``system``, as in
+    :func:`solve_gas`; γ any real, a real. Inputs broadcast; NaN policy under ``jit`` as :func:`solve_gas`.
     """
+    alpha, z, model = resolve(system, "gas_rheology", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, a, alpha, z)
     check_real("gamma", gamma)
@@ -159,9 +160,10 @@ def gas_rheology(gamma, *, a, alpha=None, z=None, model="gk", rule="default"):
     return rheology_core(gamma, a, zz, get_rule(rule), z_nonneg=True)
 
 
-def gas_a2(gamma, *, alpha=None, z=None, model="gk", rule="default"):
+def gas_a2(gamma, *, alpha=None, z=None, model=None, rule="default", system=None):
     r"""Explicit :math:`a^2(\gamma; z)` of the trace condition (docs/theory.md §5.2); any real γ;
-    ``alpha`` or ``z`` (with ``model``) as in :func:`solve_gas`."""
+    ``alpha`` or ``z`` (with ``model``), or ``system``, as in :func:`solve_gas`."""
+    alpha, z, model = resolve(system, "gas_a2", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(gamma, alpha, z)
     check_real("gamma", gamma)
@@ -237,7 +239,7 @@ def _valid_gas(a, z):
 def gamma_root(a, z, gc, a2c, gamma0=None, *, rule, given=False):
     """γ(a; z) alone (elementwise, unchecked, traceable), with its implicit-function derivative in
     (a, z): the root of :func:`solve_gas` for given (a, z) and the critical point (γ_c, a_c²) of z.
-    Newton from ``gamma0`` where given and finite (:func:`gas_warm`); with ``given``, ``gamma0`` is
+    Newton from ``gamma0`` where given and finite (a warm start); with ``given``, ``gamma0`` is
     the root itself (found elsewhere: no iteration, only the implicit derivative). NaN (value and
     tangent) for invalid inputs and where there is no solution (a < a_c)."""
     a_in, z_in = a, z
@@ -303,21 +305,6 @@ def gas_with_critical(a, z, gc, a2c, rule):
     return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c))
 
 
-def gas_warm(a, z, gamma0, rule):
-    """Unchecked, traceable gas solve (a :class:`GasSolution`) continued from a given γ₀.
-
-    For an iteration that solves γ(a) again and again at slowly moving (a, z) (a fit): the
-    safeguarded Newton of :func:`solve_gas` in the same bracket, started at ``gamma0`` instead of
-    the threshold expansion (where ``gamma0`` is not finite, the usual start), so from a close
-    start it takes one or two steps instead of four to six. The root, and its implicit-function
-    derivatives in a and z, are those of :func:`solve_gas` (to root tolerance); ``gamma0`` gets no
-    derivative. Without the heat flux (``kappa``, ``phi`` are NaN: the fit needs none, and the
-    program is smaller). ``rule``: a quadrature rule object (:func:`jaxcouette.quadrature.get_rule`).
-    """
-    gc, a2c, _ = critical_safe(z, rule)
-    return chunked(functools.partial(gas_block, rule=rule), (a, z, gc, a2c, gamma0))
-
-
 # the program of every concrete gas solve (solve_gas, and the gas part of solve_impurity)
 solve_gas_given_critical = stored_jit(gas_with_critical, static_argnums=4, name="solve_gas")
 
@@ -345,7 +332,7 @@ def raise_first_failure(result, a, what, **context):
     raise ValueError(msg + f" [result {code.name}]; pass errors='nan' to get NaN and the result codes instead")
 
 
-def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="raise"):
+def solve_gas(a, *, alpha=None, z=None, model=None, rule="default", errors="raise", system=None):
     r"""Solve the gas: γ(a) and the reduced rheology at shear rate ``a``.
 
     Args:
@@ -358,6 +345,9 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
         errors: ``"raise"`` (default): a concrete (non-traced) call raises ``ValueError`` for bad
             input and for points without a solution; ``"nan"``: return NaN there, with the reason in
             ``result``.
+        system: a :class:`~jaxcouette.System` in place of ``alpha``/``z`` and ``model`` (its gas; its
+            tracers are ignored here). A keyword given as well must equal the system's value, else
+            ``ValueError`` naming both (:func:`jaxcouette.system.resolve`).
 
     Returns:
         :class:`GasSolution`. γ and every output are differentiable in a, alpha and z with
@@ -368,6 +358,7 @@ def solve_gas(a, *, alpha=None, z=None, model="gk", rule="default", errors="rais
     a < a_c gives NaN and ``BELOW_CRITICAL``; nothing hangs (all loops have fixed budgets).
     """
     choice("errors", errors, ("raise", "nan"))
+    alpha, z, model = resolve(system, "solve_gas", alpha=alpha, z=z, model=model).values()
     cache.configure()
     concrete = is_concrete(a, alpha, z)
     check = concrete and errors == "raise"

@@ -48,8 +48,9 @@ from .models import model_laws
 from .quadrature import get_rule
 from .result import Result
 from .roots import implicit_root, newton_bisect
+from .system import resolve, with_species_axis
 
-__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation", "impurity_warm"]
+__all__ = ["ImpuritySolution", "solve_impurity", "impurity_residual", "impurity_block", "chi_root", "chi_equation"]
 
 # log-χ search interval [1e-4 min(1, μ), 1e4 max(1, μ)] (χ grows like μ for heavy impurities)
 _CHI_SPAN = 1e4
@@ -105,11 +106,16 @@ def chi_equation(chi, params, laws, rule):
     return jnp.where(ok, chi / tau - lam, -jnp.inf)
 
 
-def impurity_residual(chi, *, a, gamma, alpha, alpha12=None, mass_ratio, size_ratio=1.0, model="gk",
-                      rule="default"):
+def impurity_residual(chi, *, a, gamma, alpha=None, alpha12=None, mass_ratio=None, size_ratio=None, model=None,
+                      rule="default", system=None):
     r"""The χ equation's residual :math:`R(\chi) = \chi/\tau - \Lambda(\tilde a,\tilde\gamma,\tilde z)`
     at a gas state (a, γ) (docs/theory.md §7.3); −inf where β + z₁ <= 0 (inadmissible). ``alpha12``
-    defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`."""
+    defaults to ``alpha``; inputs broadcast; checked like :func:`solve_impurity`; ``system`` as there
+    (several tracers: ``chi``, ``a``, ``gamma`` get the trailing species axis)."""
+    kw = resolve(system, "impurity_residual", require=("alpha", "tracers"), alpha=alpha, alpha12=alpha12,
+                 mass_ratio=mass_ratio, size_ratio=size_ratio, model=model)
+    alpha, alpha12, mass_ratio, size_ratio, model = kw.values()
+    chi, a, gamma = with_species_axis(system, chi, a, gamma)
     cache.configure()
     laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12
@@ -216,7 +222,8 @@ def _chi_with_gas(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, laws, ru
 
 # concrete calls: the gas program (shared with solve_gas) and then this one, which takes γ as input;
 # rho is data, so every preset runs in the same program (models.Laws)
-_solve_chi_core = stored_jit(_chi_with_gas, static_argnums=(8, 9), name="solve_chi")
+#: the stored program behind :func:`solve_chi` (arguments as :func:`_chi_with_gas`; laws and rule static)
+chi_program = stored_jit(_chi_with_gas, static_argnums=(8, 9), name="solve_chi")
 
 
 @functools.partial(jax.jit, static_argnums=(9, 10))
@@ -260,7 +267,7 @@ def impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, chi0=No
     """Elementwise χ solve and impurity rheology at a given gas state (a, γ) (unchecked, traceable;
     returns the fields of :class:`ImpuritySolution` but ``gas`` as a dict).
 
-    ``chi0``: start of the Newton iteration where finite (:func:`impurity_warm`); with ``given``
+    ``chi0``: start of the Newton iteration where finite (a warm start); with ``given``
     it is the root itself (no iteration: only the rheology and the implicit derivative, for a
     caller that found the root already). ``laws``, ``rho``: :func:`~jaxcouette.models.model_laws`.
     ``heat``: compute the heat flux (default: only in a cold solve, ``chi0 is None``)."""
@@ -303,41 +310,17 @@ def impurity_block(a, alpha, alpha12, mu, omega, gamma, gas_result, rho, chi0=No
     )
 
 
-def impurity_warm(a, alpha, alpha12, mu, omega, gamma0, chi0, model, rule):
-    """Unchecked, traceable impurity solve (an :class:`ImpuritySolution`) continued from (γ₀, χ₀).
-
-    For a fit that solves χ(a) again and again at slowly moving parameters: the gas by
-    :func:`jaxcouette.gas.gas_warm` from ``gamma0``, then the Newton–bisection of
-    :func:`solve_impurity` on the same admissible log-χ interval started at ``chi0`` (skipping the
-    F-free start-up scan), so from a close start it takes one or two steps. The roots and their
-    implicit-function derivatives (in a, alpha, alpha12, mu, omega) are those of
-    :func:`solve_impurity` to root tolerance; the starts get no derivative. Where a start is not
-    finite the gas uses its usual start and χ the middle of the interval (still converged, in more
-    steps). Without the heat flux (``kappa1``, ``phi1`` and the gas's ``kappa``, ``phi`` are NaN: the
-    fit needs none, and the program is smaller). ``model``: a model (name or object), ``rule``: a
-    rule object (``get_rule``).
-    """
-    laws, rho = model_laws(model)
-    alpha = jnp.asarray(alpha, dtype=float)
-    ok = (alpha > 0) & (alpha <= 1)
-    gas_z = jnp.where(ok, laws.z(jnp.where(ok, alpha, 0.5), rho), jnp.nan)
-    gc, a2c, _ = critical_safe(gas_z, rule)
-    gas = chunked(functools.partial(gas_block, rule=rule), (a, gas_z, gc, a2c, gamma0))
-    block = functools.partial(impurity_block, laws=laws, rule=rule)
-    imp = chunked(block, (a, alpha, alpha12, mu, omega, gas.gamma, gas.result, rho, chi0))
-    return ImpuritySolution(**imp, gas=gas)
-
-
 def solve_impurity(
     a,
     *,
-    alpha,
+    alpha=None,
     alpha12=None,
-    mass_ratio,
-    size_ratio=1.0,
-    model="gk",
+    mass_ratio=None,
+    size_ratio=None,
+    model=None,
     rule="default",
     errors="raise",
+    system=None,
 ):
     r"""Solve the impurity: temperature ratio χ(a) and the impurity rheology.
 
@@ -345,11 +328,16 @@ def solve_impurity(
         a: reduced shear rate of the gas (>= 0; broadcasts with the other arguments).
         alpha: gas–gas restitution α in (0, 1].
         alpha12: impurity–gas restitution α₁₂ in (0, 1] (default: alpha).
-        mass_ratio: μ = m₁/m₂ > 0.
-        size_ratio: ω = d₁/d₂ > 0.
+        mass_ratio: μ = m₁/m₂ > 0 (required).
+        size_ratio: ω = d₁/d₂ > 0 (default 1).
         model: ``"gk"`` (default), ``"viscosity"``, a :class:`~jaxcouette.models.CollisionModel`
             or a :class:`~jaxcouette.models.CustomModel` with your own laws β(χ), z₁(χ), τ(χ).
         rule: quadrature accuracy; errors: ``"raise"`` or ``"nan"`` as in :func:`solve_gas`.
+        system: a :class:`~jaxcouette.System` with tracer species in place of ``alpha``,
+            ``alpha12``, ``mass_ratio``, ``size_ratio``, ``model`` (keywords given as well must
+            equal its values, :func:`jaxcouette.system.resolve`). Its shape rule: a scalar tracer
+            gives fields of ``a``'s shape; several tracers ``a.shape + (n_tracers,)`` (one column per
+            species).
 
     Returns:
         :class:`ImpuritySolution` (with the gas state in ``.gas``). χ and every output are
@@ -361,6 +349,10 @@ def solve_impurity(
     a concrete call with ``errors="raise"`` raises ``ValueError`` naming the first such point.
     """
     choice("errors", errors, ("raise", "nan"))
+    kw = resolve(system, "solve_impurity", require=("alpha", "tracers"), alpha=alpha, alpha12=alpha12,
+                 mass_ratio=mass_ratio, size_ratio=size_ratio, model=model)
+    alpha, alpha12, mass_ratio, size_ratio, model = kw.values()
+    a = with_species_axis(system, a)
     cache.configure()
     laws, rho = model_laws(model)
     alpha12 = alpha if alpha12 is None else alpha12
@@ -388,7 +380,7 @@ def solve_impurity(
         cu = (full(gc)[ai][idx], full(a2c)[ai][idx])
         gas_u = bucketed(solve_gas_given_critical, (pairs[:, 0], pairs[:, 1]) + cu, r)
         gas = jax.tree_util.tree_map(lambda v: jax.device_put(np.asarray(v)[inv].reshape(shape)), gas_u)
-        imp = bucketed(_solve_chi_core, tuple(args[:5]) + (host(gas.gamma), host(gas.result), rho), laws, r)
+        imp = bucketed(chi_program, tuple(args[:5]) + (host(gas.gamma), host(gas.result), rho), laws, r)
         sol = ImpuritySolution(**imp, gas=gas)
     else:
         gc, a2c, _ = critical_safe(gas_z, r)

@@ -31,6 +31,7 @@ preset, another parameter choice of a fit), and how a user finds out what a firs
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -54,24 +55,29 @@ class ProgramCounter:
     """Context manager counting traces, lowerings and backend compilations in its body.
 
     ``with ProgramCounter() as pc: ...`` then ``pc.traces``, ``pc.lowerings``, ``pc.compiles``
-    (counts) and ``pc.seconds`` ({kind: seconds}). A program found in the persistent compilation
-    cache counts as a compile (JAX reports its retrieval as one); a call that reuses a program of
-    this process counts nothing. ``pc.count`` is ``pc.compiles``.
+    (counts) and ``pc.times`` ({"traces", "lowerings", "compiles": seconds}). A program found in
+    the persistent compilation cache counts as a compile (JAX reports its retrieval as one); a call
+    that reuses a program of this process counts nothing. ``pc.count`` is ``pc.compiles`` and
+    ``pc.seconds`` the compile seconds (the DSMC's ``CompileCounter`` is this class).
     """
 
     def __init__(self):
         self.traces = self.lowerings = self.compiles = 0
-        self.seconds = {"traces": 0.0, "lowerings": 0.0, "compiles": 0.0}
+        self.times = {"traces": 0.0, "lowerings": 0.0, "compiles": 0.0}
 
     @property
     def count(self) -> int:
         return self.compiles
 
+    @property
+    def seconds(self) -> float:
+        return self.times["compiles"]
+
     def _listener(self, event, duration, **kwargs):
         kind = _EVENTS.get(event)
         if kind is not None:
             setattr(self, kind, getattr(self, kind) + 1)
-            self.seconds[kind] += duration
+            self.times[kind] += duration
 
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self._listener)
@@ -130,6 +136,26 @@ def _store_dir():
             d = None
     _state["dir"] = d
     return d
+
+
+@contextlib.contextmanager
+def use_store(directory):
+    """Keep stored programs in ``directory`` (a path, or None for no store) inside the ``with``
+    block, e.g. a private store for a test or a read-only one shipped beside a script; the
+    previous store is restored on exit."""
+    with _lock:
+        old = dict(_state)
+        _state.update(dir=None if directory is None else pathlib.Path(directory), writable=True, reason=None)
+        if directory is None:
+            _state["reason"] = "switched off (programs.use_store(None))"
+        else:
+            _state["dir"].mkdir(parents=True, exist_ok=True)
+    try:
+        yield _state["dir"]
+    finally:
+        with _lock:
+            _state.clear()
+            _state.update(old)
 
 
 def store_status() -> dict:

@@ -131,6 +131,38 @@ def test_cli_prints_the_table_and_saves(b2, tmp_path, capsys):
     assert cli.main(["kinetic", "--alpha", "0.5", "--wall-speed", "20", "--vy", "13"]) == 2
 
 
+def test_system_beside_keywords(b2):
+    """``system=`` through the one rule (jaxcouette.system.resolve), as dsmc.run_couette: the same
+    physics as the keywords; a keyword contradicting the system raises naming both values."""
+    from jaxcouette.kinetic.solve import physics_of
+
+    system = jc.System.of(alpha=0.5, mass_ratio=[2.0, 1.0])
+    s1, p1, _ = physics_of(system=system, wall_speed=20.0, length=8.0)
+    s2, p2, _ = physics_of(alpha=0.5, mass_ratio=[2.0, 1.0], wall_speed=20.0, length=8.0)
+    assert s1 == s2 == b2.system
+    for f in ("alpha", "mass_ratio", "size_ratio", "alpha12", "rho", "u_walls", "T_walls", "length"):
+        np.testing.assert_array_equal(getattr(p1, f), getattr(p2, f))
+    s3, p3, _ = physics_of(system=system, alpha=0.5, model="gk", wall_speed=20.0)  # equal keywords: allowed
+    assert s3 == s1 and np.array_equal(p3.alpha12, p1.alpha12)  # (the solve is a function of these alone)
+    for kw, text in ((dict(alpha=0.6), r"alpha = 0\.6 contradicts the system's alpha = 0\.5"),
+                     (dict(mass_ratio=3.0), "mass_ratio"), (dict(model="viscosity"), "model")):
+        with pytest.raises(ValueError, match=text):
+            kinetic.solve_couette(system=system, wall_speed=20.0, discretisation=TINY, **kw)
+    with pytest.raises(ValueError, match="no tracer species|alpha"):
+        kinetic.solve_couette(system=jc.System.of(z=0.2), wall_speed=20.0, discretisation=TINY)
+
+
+def test_cli_system_flag(tmp_path, capsys):
+    from jaxcouette import cli
+
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(jc.System.of(alpha=0.5, mass_ratio=2.0).to_dict()))
+    assert cli.main(["kinetic", "--system", str(path), "--alpha", "0.7", "--wall-speed", "20"]) == 2
+    assert "contradicts" in capsys.readouterr().err
+    assert cli.main(["kinetic", "--wall-speed", "20"]) == 2
+    assert "--alpha (or --system)" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("kw, text", [
     (dict(alpha=1.5), "alpha must lie in"),
     (dict(wall_temperature_lower=-1.0), "wall_temperature_lower"),

@@ -46,12 +46,18 @@ def compiled(disc, laws, bulk_fraction, centre_exclusion):
 
 def physics_of(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
                wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None, mass_ratio=None,
-               size_ratio=1.0, alpha12=None, model="gk", system=None):
-    """(System, Physics with a leading member axis (E,), ensemble: bool) of the keywords."""
-    from ..dsmc.params import physics_keywords
+               size_ratio=None, alpha12=None, model=None, system=None):
+    """(System, Physics with a leading member axis (E,), ensemble: bool) of the keywords; the
+    physical keywords beside ``system`` by the one rule (:func:`jaxcouette.system.resolve`: a
+    keyword given as well must equal the system's value, else ValueError naming both)."""
+    from ..system import resolve
 
-    alpha, model, mass_ratio, size_ratio, alpha12 = physics_keywords(system, alpha, model, mass_ratio, size_ratio,
-                                                                     alpha12)
+    kw = resolve(system, "kinetic.solve_couette", require=("alpha",), alpha=alpha, model=model,
+                 mass_ratio=mass_ratio, size_ratio=size_ratio, alpha12=alpha12)
+    if kw["alpha"] is None:
+        raise ValueError("alpha: give the gas restitution alpha in (0, 1] (or system=System(...))")
+    alpha, model, mass_ratio, size_ratio, alpha12 = (kw[k] for k in ("alpha", "model", "mass_ratio", "size_ratio",
+                                                                      "alpha12"))
     al = np.asarray(alpha, dtype=float)
     if al.ndim > 1:
         raise ValueError(f"alpha must be a number or a 1-d sequence (ensemble members), got shape {al.shape}")
@@ -266,7 +272,7 @@ def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, st
 
 def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1.0, wall_temperature_lower=None,
                   wall_temperature_upper=None, wall_velocity_lower=None, wall_velocity_upper=None, mass_ratio=None,
-                  size_ratio=1.0, alpha12=None, model="gk", system=None, discretisation=None, error_estimate=True,
+                  size_ratio=None, alpha12=None, model=None, system=None, discretisation=None, error_estimate=True,
                   bulk_fraction=0.5, centre_exclusion=0.2, progress=False):
     r"""Steady Couette flow of the kinetic model (gas + tracer species), solved deterministically in
     the whole channel, walls and Knudsen layers included.
