@@ -43,7 +43,8 @@ def main():
             t0 = time.perf_counter()
             r = kinetic.solve_couette(alpha=0.5, wall_speed=20.0, length=L, discretisation=disc, error_estimate=False)
             dt = time.perf_counter() - t0
-            row = dict(window=m, length=L, mean_free_paths=L / 2 ** 0.5, cells=K, sweeps=int(r.info["iterations"][0]),
+            row = dict(window=m, length=L, mean_free_paths=L / 2 ** 0.5, cells=K, sweeps=int(r.info["sweeps_total"][0]),
+                       final_sweeps=int(r.info["iterations"][0]), pilot_sweeps=r.info["pilot_iterations"],
                        residual=float(r.info["residual"][0]), a=float(r.a), gamma=float(r.gamma), seconds=dt,
                        load=os.getloadavg()[0])
             rows.append(row)

@@ -228,10 +228,11 @@ def _run(phys, design, start, tol, disc, laws, bulk_fraction, centre_exclusion):
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
 
 
-def pilot_design(disc, phys, laws, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label=""):
+def pilot_design(disc, phys, laws, bulk_fraction=0.5, centre_exclusion=0.2, progress=False, label="", sweeps=None):
     """Velocity-grid design and initial profiles from pilot solve(s) on the grid sizes of ``disc``
     (see the module): ``(design, start)``; a pilot whose grid did not cover the ranges it found
-    is repeated on the new ranges (at most 3 pilots)."""
+    is repeated on the new ranges (at most 3 pilots). ``sweeps``: a list to which each pilot's
+    sweep counts (one per member) are appended."""
     K = disc.cells
     y = centres(phys.length, K)
     t0 = time.perf_counter()
@@ -239,6 +240,8 @@ def pilot_design(disc, phys, laws, bulk_fraction=0.5, centre_exclusion=0.2, prog
     start = _heuristic_start(phys, K)
     for pilots in range(1, 4):
         pilot = _run(phys, design, start, disc.pilot_tol, disc, laws, bulk_fraction, centre_exclusion)
+        if sweeps is not None:
+            sweeps.append(np.asarray(pilot.iterations))
         new = _design_from(pilot, phys, disc.margin)
         start = _start_from(pilot, y, y)
         covered = _covered(design, new)
@@ -251,13 +254,17 @@ def pilot_design(disc, phys, laws, bulk_fraction=0.5, centre_exclusion=0.2, prog
     return design, start
 
 
-def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, start=None, progress=False):
-    """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, y)."""
+def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, start=None, progress=False,
+              sweeps=None):
+    """Pilot(s) + final solve on one discretisation. Returns (solution, design, seconds, y);
+    ``sweeps``: a list to which the pilots' and the extra solves' sweep counts are appended (the
+    final solve's are ``solution.iterations``)."""
     K = disc.cells
     y = centres(phys.length, K)
     t0 = time.perf_counter()
     if design is None:
-        design, start = pilot_design(disc, phys, laws, bulk_fraction, centre_exclusion, progress=progress)
+        design, start = pilot_design(disc, phys, laws, bulk_fraction, centre_exclusion, progress=progress,
+                                     sweeps=sweeps)
     elif start is None:
         start = _heuristic_start(phys, K)
     sol = _run(phys, design, start, disc.tol, disc, laws, bulk_fraction, centre_exclusion)
@@ -266,6 +273,8 @@ def _solve_on(disc, phys, laws, bulk_fraction, centre_exclusion, design=None, st
         if _covered(design, found):
             break
         design = _design_from(sol, phys, disc.margin)
+        if sweeps is not None:
+            sweeps.append(np.asarray(sol.iterations))
         sol = _run(phys, design, _start_from(sol, y, y), disc.tol, disc, laws, bulk_fraction, centre_exclusion)
     return sol, design, time.perf_counter() - t0, y
 
@@ -323,7 +332,9 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
         print(f"[kinetic] {E} channel(s), {sysm.n_tracers} tracer species, grid {disc.cells} cells x "
               f"{disc.vx} v_x x {disc.vy} v_y", flush=True)
     t0 = time.perf_counter()
-    sol, design, secs, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress)
+    before = []
+    sol, design, secs, y = _solve_on(disc, phys, mdl, bulk_fraction, centre_exclusion, progress=progress,
+                                     sweeps=before)
     _check_resolution(sol, phys)
     errs = None
     coarse_info = None
@@ -339,6 +350,8 @@ def solve_couette(*, alpha=None, wall_speed=None, length=8.0, wall_temperature=1
                            iterations=np.asarray(csol.iterations).tolist(), refine_ratio=ratio)
     total = time.perf_counter() - t0
     info = dict(seconds=total, seconds_fine=secs, iterations=np.asarray(sol.iterations),
+                pilot_iterations=[b.tolist() for b in before],
+                sweeps_total=np.asarray(sol.iterations) + sum(before, np.zeros_like(np.asarray(sol.iterations))),
                 residual=np.asarray(sol.residual), error_grid=coarse_info)
     if progress:
         print(f"[kinetic] solved in {total:.1f} s (sweeps per member: {np.asarray(sol.iterations).tolist()})",
