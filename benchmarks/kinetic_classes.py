@@ -24,7 +24,7 @@ import common  # noqa: E402
 import jaxcouette as jc  # noqa: E402
 from jaxcouette import kinetic  # noqa: E402
 from jaxcouette.couette_classes import COUETTE_CLASSES  # noqa: E402
-from jaxcouette.figures import new_figure  # noqa: E402
+from jaxcouette.plotting import new_figure  # noqa: E402
 from jaxcouette.metadata import machine_line  # noqa: E402
 
 ALPHA = 0.5

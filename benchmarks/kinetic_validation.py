@@ -31,8 +31,10 @@ from jaxcouette.metadata import machine_line  # noqa: E402
 ALPHA = 0.5
 
 
-def disc_for(L, cells_per_unit, vx, vy):
-    K = max(48, int(round(cells_per_unit * L / 4)) * 4)
+def disc_for(L, cells_per_unit, vx, vy, cells=None):
+    """The grid of a channel of length L: ``cells`` cells if given (one compiled program for every
+    length: compiles take minutes on a loaded machine), else ``cells_per_unit`` per unit length."""
+    K = cells or max(48, int(round(cells_per_unit * L / 4)) * 4)
     return kinetic.Discretisation(cells=K, vx=vx, vy=vy, max_iter=20000)
 
 
@@ -42,7 +44,7 @@ def theory(a):
     return {k: np.asarray(getattr(g, k)) for k in ("gamma", "eta", "N", "M", "Pyy")} | {"chi": np.asarray(i.chi)}
 
 
-def widths(plan, cells_per_unit, vx, vy, scan):
+def widths(plan, cells_per_unit, vx, vy, scan, cells=None):
     """For every (target a, lengths) of ``plan``: at each length the wall speed giving the target
     (a vmap-ed scan over ``scan`` wall speeds, then the log-interpolated one), and the deviations
     of the bulk γ, η*, N, χ (μ = 2) from the theory at the measured a. A target above the largest a
@@ -52,7 +54,7 @@ def widths(plan, cells_per_unit, vx, vy, scan):
     widest = None
     for t, lengths in plan:
         for L in lengths:
-            d = disc_for(L, cells_per_unit, vx, vy)
+            d = disc_for(L, cells_per_unit, vx, vy, cells)
             r0 = kinetic.solve_couette(alpha=ALPHA, wall_speed=list(scan), length=L, mass_ratio=2.0, discretisation=d,
                                        error_estimate=False)
             a0 = np.asarray(r0.a)
@@ -157,15 +159,19 @@ def main():
                     help="target a and its lengths: 't:L1,L2,...;t:...'")
     ap.add_argument("--scan", default="10,20,40,80", help="wall speeds of the scan")
     ap.add_argument("--cells-per-unit", type=float, default=15.0)
+    ap.add_argument("--cells", type=int, default=None, help="cells of every channel (in place of --cells-per-unit)")
     ap.add_argument("--vx", type=int, default=64)
     ap.add_argument("--vy", type=int, default=48)
+    ap.add_argument("--widths-out", default="benchmarks/results/kinetic_widths.csv")
     args = ap.parse_args()
     print(machine_line(), flush=True)
     out = {}
     if args.widths:
         plan = [(float(t), [float(v) for v in Ls.split(",")]) for t, Ls in (p.split(":") for p in args.plan.split(";"))]
-        rows, dist = widths(plan, args.cells_per_unit, args.vx, args.vy, [float(v) for v in args.scan.split(",")])
-        common.write_rows(rows, "benchmarks/results/kinetic_widths.csv", distribution=dist, vx=args.vx, vy=args.vy)
+        rows, dist = widths(plan, args.cells_per_unit, args.vx, args.vy, [float(v) for v in args.scan.split(",")],
+                            args.cells)
+        common.write_rows(rows, args.widths_out, plan=args.plan, scan=args.scan,
+                          cells_per_unit=args.cells_per_unit, cells=args.cells, distribution=dist, vx=args.vx, vy=args.vy)
         out["widths"] = rows
     if args.dsmc:
         rows = dsmc_states(100, args.vx, args.vy, from_cache=args.from_cache)
