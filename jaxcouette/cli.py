@@ -12,6 +12,7 @@ Subcommands::
     jaxcouette simulate --alpha 1 --wall-speed 0 --wall-temperature-lower 1 --wall-temperature-upper 2 ...
     jaxcouette simulate ... --collisions hard_spheres      # inelastic hard spheres instead of the model
     jaxcouette compare --out DIR [--particles 10000] [--steps 8000]   # model vs hard spheres: CSV, JSON, PNG
+    jaxcouette kinetic --alpha 0.5 --wall-speed 20 --length 8 --mass-ratio 2 --out b2   # deterministic solver
     jaxcouette system --alpha 0.5 --model viscosity --mass-ratio 2 --out s.json   # a System as JSON
     jaxcouette sweep impurity --system s.json       # ... and every physics subcommand takes --system FILE
     jaxcouette warmup                                               # compile the solve/fit programs once per machine
@@ -134,7 +135,8 @@ def cmd_figures(args):
     system = _load_system(args.system_file) or figures.SEED
     figures.make_figures(args.out, dsmc=not args.no_dsmc, particles=args.particles, steps=args.steps,
                          key=args.key, points=args.points, a_max=args.a_max,
-                         cache=args.cache or figures.CACHE_FILE, progress=True, system=system)
+                         cache=args.cache or figures.CACHE_FILE, progress=True, system=system,
+                         kinetic=None if args.kinetic == "none" else args.kinetic)
     if args.save_cache:
         if args.no_dsmc:
             raise CLIError("--save-cache needs a DSMC run (drop --no-dsmc)")
@@ -461,6 +463,49 @@ def cmd_distributions(args):
                                  progress=True)
     for p in paths:
         print(f"wrote {p}")
+    return 0
+
+
+# -------------------------------------------------------------------------------- kinetic
+def cmd_kinetic(args):
+    from . import kinetic
+
+    presets = {"fast": kinetic.FAST, "default": kinetic.DEFAULT, "fine": kinetic.FINE}
+    disc = presets[args.grid]
+    over = {k: getattr(args, k) for k in ("cells", "vx", "vy", "tol") if getattr(args, k) is not None}
+    if args.fast_compile:
+        over["fast_compile"] = True
+    if over:
+        import dataclasses
+
+        disc = dataclasses.replace(disc, **over)
+    one = lambda v: None if v is None else (v[0] if len(v) == 1 else v)  # noqa: E731
+    mu = args.mass_ratio
+    if mu is not None and len(mu) == 1:
+        mu = mu[0]
+    args.mass_ratio = tuple(mu) if isinstance(mu, list) else mu  # species, not a sweep list
+    system, phys = _physics(args, "kinetic", ("alpha", "model", "mass_ratio", "size_ratio", "alpha12"))
+    if phys["alpha"] is None:
+        raise CLIError("kinetic needs --alpha (or --system)")
+    physics = dict(system=system) if system is not None else dict(
+        alpha=phys["alpha"], mass_ratio=mu, size_ratio=phys["size_ratio"], alpha12=phys["alpha12"],
+        model=phys["model"])
+    mu = phys["mass_ratio"]
+    print(f"[kinetic] alpha = {phys['alpha']:g} ({_model_name(phys['model'] or 'gk')}), U_w = {args.wall_speed}, length = {args.length}, "
+          f"grid {disc.cells} cells x {disc.vx} v_x x {disc.vy} v_y" + (f", tracers mu = {mu}" if mu is not None else "")
+          + " ...", flush=True)
+    r = kinetic.solve_couette(**physics, wall_speed=one(args.wall_speed), length=one(args.length),
+                              wall_temperature=one(args.wall_temperature),
+                              wall_temperature_lower=one(args.wall_temperature_lower),
+                              wall_temperature_upper=one(args.wall_temperature_upper),
+                              wall_velocity_lower=one(args.wall_velocity_lower),
+                              wall_velocity_upper=one(args.wall_velocity_upper), discretisation=disc,
+                              error_estimate=not args.no_error_estimate, progress=True)
+    print(r.table(theory=not args.no_theory))
+    planes = args.distributions if args.distributions is not None else [0.0]
+    for p in r.save(args.out, distributions=planes):
+        print(f"wrote {p}")
+    return 0
 
 
 def cmd_system(args):
@@ -521,6 +566,8 @@ def build_parser():
     f.add_argument("--a-max", type=float, default=1.8, help="largest shear rate a of the theory lines")
     f.add_argument("--cache", default=None, help="cached DSMC JSON to use with --no-dsmc")
     f.add_argument("--save-cache", default=None, metavar="JSON", help="also store the DSMC points here")
+    f.add_argument("--kinetic", default="cached", choices=["cached", "run", "none"],
+                   help="kinetic-solver lines: the shipped ones (default), solved now (minutes), or none")
     _add_system_flag(f)
     f.set_defaults(func=cmd_figures)
 
@@ -656,6 +703,40 @@ def build_parser():
     d.add_argument("--no-negative-gamma", action="store_true", help="skip the gamma < 0 channels")
     d.set_defaults(func=cmd_distributions)
 
+    k = sub.add_parser("kinetic", help="deterministic kinetic solution of the whole channel (no noise)",
+                       description="The kinetic model the DSMC simulates, solved deterministically in the whole "
+                                   "channel between diffuse walls (Knudsen layers included): prints the bulk "
+                                   "fields (the DSMC's reduction) with their discretisation-error estimates beside "
+                                   "the bulk theory at the measured a, and writes <out>.json (everything + settings "
+                                   "+ versions), <out>_bulk.csv, <out>_profiles.csv and <out>_distribution_y<y>.csv.")
+    k.add_argument("--alpha", type=float, default=None, help="gas restitution α in (0, 1] (or --system)")
+    k.add_argument("--wall-speed", type=_floats, default=None,
+                   help="relative wall speed U_w (walls at -U_w/2, +U_w/2); a comma list: one channel each")
+    k.add_argument("--length", type=_floats, default=[8.0], help="plate separation L in λ/√2 (default 8 = run B2)")
+    k.add_argument("--wall-temperature", type=_floats, default=[1.0], help="both walls' temperature (default 1)")
+    k.add_argument("--wall-temperature-lower", type=_floats, default=None, help="lower wall's temperature")
+    k.add_argument("--wall-temperature-upper", type=_floats, default=None, help="upper wall's temperature")
+    k.add_argument("--wall-velocity-lower", type=_floats, default=None, help="lower wall's x-velocity")
+    k.add_argument("--wall-velocity-upper", type=_floats, default=None, help="upper wall's x-velocity")
+    k.add_argument("--mass-ratio", type=_floats, default=None, help="tracer μ (a comma list: several species)")
+    k.add_argument("--size-ratio", type=float, default=None, help="tracer ω = d1/d2 (default 1)")
+    k.add_argument("--alpha12", type=float, default=None, help="tracer–gas restitution α12 (default α)")
+    k.add_argument("--model", default=None, choices=["gk", "viscosity"], help="collision-frequency preset (default gk)")
+    _add_system_flag(k)
+    k.add_argument("--grid", default="default", choices=["fast", "default", "fine"], help="discretisation preset")
+    k.add_argument("--cells", type=_positive_int, default=None, help="cells across the channel")
+    k.add_argument("--vx", type=_positive_int, default=None, help="v_x nodes")
+    k.add_argument("--vy", type=_positive_int, default=None, help="v_y nodes (even)")
+    k.add_argument("--tol", type=float, default=None, help="iteration tolerance (relative sweep residual)")
+    k.add_argument("--fast-compile", action="store_true",
+                   help="compile without XLA's backend optimisation (quicker start, slower run: small grids)")
+    k.add_argument("--no-error-estimate", action="store_true", help="skip the coarser grid of the error estimate")
+    k.add_argument("--no-theory", action="store_true", help="print the table without the bulk theory at the measured a")
+    k.add_argument("--distributions", type=_floats, default=None,
+                   help="planes y (comma list) at which to write the distributions (default: the centre, 0)")
+    k.add_argument("--out", default="kinetic", help="output prefix")
+    k.set_defaults(func=cmd_kinetic)
+
     y = sub.add_parser("system", help="write a physical system as JSON (for --system FILE)",
                        description="The physical system (gas alpha or z, model; tracer species mu, omega, alpha12) "
                                    "as System.to_dict's JSON, for --system FILE of sweep, simulate, compare, "
@@ -692,6 +773,9 @@ def main(argv=None):
         if args.command is None:
             raise CLIError("missing command (figures, sweep, fit, simulate, compare, distributions, system, warmup); "
                            "see 'jaxcouette --help'")
+
+            raise CLIError("missing command (figures, sweep, fit, simulate, compare, kinetic, system, warmup); see "
+                           "'jaxcouette --help'")
         args.argv = argv
         with cache.guard():
             return args.func(args)
