@@ -313,6 +313,7 @@ def _plot(table, path, rounds):
     ax.set_xscale("log")
     for i, r in enumerate(table):
         ax.text(r["ratio_median"] * 1.05, i, f"{r['median_s']:.1f} s ({r['ratio_median']:.1f}×)", va="center", fontsize=7)
+    ax.set_xlim(right=8 * max(r["ratio_median"] for r in table))  # room for the labels
     ax.axvline(1.0, color="k", lw=0.8)
     ax.set_xlabel("wall time of a fresh process ÷ bare import of the same round (log)")
     ax.set_title(f"time to the first answer ({os.cpu_count()} shared CPU cores; median of {rounds})", fontsize=10)
