@@ -146,7 +146,11 @@ def test_hcs_velocity_histograms(hcs_ensemble):
     2 % off here) fails."""
     h, res = hcs_ensemble
     counts = res.histograms["gas"]
-    assert counts.shape[:2] == (2, 32) and np.all(counts[..., -1] == 500 * 2)  # N x 2 sampling steps per block
+    total = res.scene.velocity_histograms.counts_width - 1  # the window total (then the run frame's sums)
+    # N x 2 sampling steps per block; the run's very first sampling step has no run-averaged frame
+    # yet (the "run" reduction), so the first block counts N
+    assert counts.shape[:2] == (2, 32) and np.all(counts[:, 1:, total] == 500 * 2)
+    assert np.all(counts[:, 0, total] == 500)
     g = h.velocity_histograms["gas"]
     for e in range(2):
         m2 = 0.0
